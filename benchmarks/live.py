@@ -19,10 +19,12 @@ import platform
 import socket
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parent.parent
+LAG_LIMIT_MS = 10.0  # the issue's bar
 sys.path.insert(0, str(REPO))
 
 
@@ -58,6 +60,65 @@ def subscriber_main(endpoint: str, mill: str, ready, stop, results) -> None:
     subscriber.undeclare()
     session.close()
     results.put({key: {"received": counts[key], "expected": last[key] - first[key] + 1} for key in counts})
+
+
+class StealSampler:
+    """The hypervisor's steal time (/proc/stat) every ``interval_s``, so lag spikes can be set against
+    the moments this virtual machine's CPUs were not running at all."""
+
+    def __init__(self, interval_s: float = 0.05):
+        self.interval_s, self.samples = interval_s, []  # (perf_counter, steal seconds so far)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="steal-sampler", daemon=True)
+        self._tick = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
+
+    def read(self) -> float | None:
+        """Steal seconds since boot, summed over CPUs (None where /proc/stat has no such column)."""
+        try:
+            fields = Path("/proc/stat").read_text().split("\n", 1)[0].split()
+        except OSError:
+            return None
+        return int(fields[8]) / self._tick if len(fields) > 8 else None
+
+    def _run(self) -> None:
+        while not self._stop.wait(self.interval_s):
+            steal = self.read()
+            if steal is not None:
+                self.samples.append((time.perf_counter(), steal))
+
+    def __enter__(self):
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc):
+        self._stop.set()
+        self._thread.join()
+
+    def windows_ms(self, width_s: float = 0.1) -> list[float]:
+        """Steal in every window of ``width_s`` seconds, milliseconds: the baseline for the spikes."""
+        step = max(1, round(width_s / self.interval_s))
+        values = [s for _, s in self.samples]
+        return [(values[i + step] - values[i]) * 1e3 for i in range(0, len(values) - step, step)]
+
+    def steal_s(self, t0: float, t1: float) -> float | None:
+        """Steal seconds (summed over CPUs) between the samples around ``t0`` and ``t1``."""
+        inside = [s for t, s in self.samples if t0 - self.interval_s <= t <= t1 + self.interval_s]
+        return inside[-1] - inside[0] if len(inside) > 1 else None
+
+
+def lag_spikes(lags_ms, started: float, block_ms: float, limit_ms: float, steal: StealSampler) -> list[dict]:
+    """The blocks whose lag passed ``limit_ms`` (a stall shows as a run of blocks catching up: the first
+    one of each run), with the steal time of the 100 ms before it ended."""
+    spikes, previous_over = [], False
+    for i, lag in enumerate(lags_ms):
+        over = lag > limit_ms
+        if over and not previous_over:
+            t_end = started + (i + 1) * block_ms * 1e-3 + lag * 1e-3
+            stolen = steal.steal_s(t_end - 0.1, t_end)
+            spikes.append({"t_s": round(t_end - started, 3), "lag_ms": round(float(lag), 1),
+                           "steal_ms_in_last_100ms": None if stolen is None else round(stolen * 1e3, 1)})
+        previous_over = over
+    return spikes
 
 
 def cpu_model() -> str:
@@ -101,9 +162,12 @@ def run(args) -> dict:
         mill.install_coil(design)
         time.sleep(1.0)  # the first coil is swapped in and the subscription has matched
         before, lag_before = bus.stats(), mill.lag.count
-        started = time.perf_counter()
-        time.sleep(args.seconds)
-        wall_s = time.perf_counter() - started
+        with StealSampler() as steal:
+            steal_before = steal.read()
+            started = time.perf_counter()
+            time.sleep(args.seconds)
+            wall_s = time.perf_counter() - started
+            steal_after = steal.read()
         state = mill.state()
         after = bus.stats()
     finally:
@@ -121,12 +185,19 @@ def run(args) -> dict:
     received = sum(seen[k]["received"] for k in looper_keys)
     expected = sum(seen[k]["expected"] for k in looper_keys)
     block_ms = args.block_ms * 1.0
+    spikes = lag_spikes(lags_ms, started, block_ms, LAG_LIMIT_MS, steal)
+    stolen_s = steal_after - steal_before if steal_before is not None and steal_after is not None else None
     return {
         "seconds": args.seconds, "telemetry_rate_hz": args.rate_hz, "block_ms": block_ms, "loopers": len(looper_keys),
         "nproc": os.cpu_count(), "cpu": cpu_model(), "python": platform.python_version(),
         "lag_ms": {"p50": float(np.percentile(lags_ms, 50)), "p99": float(np.percentile(lags_ms, 99)),
                    "max": float(lags_ms.max())},
         "lag_p99_per_block": float(np.percentile(lags_ms, 99)) / block_ms,
+        "blocks_over_10ms": int((lags_ms > LAG_LIMIT_MS).sum()), "blocks": int(lags_ms.size),
+        "lag_spikes": spikes[:20],
+        "steal_ms_per_100ms": dict(zip(("p50", "p90", "max"), np.percentile(steal.windows_ms(), [50, 90, 100]).round(1)
+                                        .tolist())) if steal.windows_ms() else None,
+        "steal_fraction": None if stolen_s is None else stolen_s / (wall_s * os.cpu_count()),
         "overruns": state["overruns"],
         "published": published, "dropped": dropped,
         "drop_fraction": dropped / (published + dropped) if published + dropped else 0.0,
@@ -156,6 +227,12 @@ def main(argv=None) -> None:
           f"{report['block_ms']:g} ms blocks; {report['nproc']} x {report['cpu']}")
     print(f"  lag ms       p50 {lag['p50']:.2f}   p99 {lag['p99']:.2f}   max {lag['max']:.2f}   "
           f"(p99 = {report['lag_p99_per_block']:.2f} blocks; overruns {report['overruns']})")
+    steal = "n/a" if report["steal_fraction"] is None else f"{report['steal_fraction']:.1%}"
+    print(f"  over {LAG_LIMIT_MS:g} ms   {report['blocks_over_10ms']} of {report['blocks']} blocks; hypervisor steal "
+          f"{steal} of the CPUs' time, per 100 ms {report['steal_ms_per_100ms']} ms")
+    for spike in report["lag_spikes"]:
+        print(f"    spike at {spike['t_s']:.2f} s: {spike['lag_ms']:.1f} ms, steal in the 100 ms before it "
+              f"{spike['steal_ms_in_last_100ms']} ms")
     print(f"  published    {report['published']} samples, {report['looper_rate_per_configured']:.3f} x the configured "
           "rate")
     print(f"  dropped      {report['dropped']} (drop fraction {report['drop_fraction']:.4f})")

@@ -17,6 +17,8 @@ import json
 import math
 from typing import Any
 
+import orjson
+
 def _plain(value: Any) -> Any:
     # numpy scalars and arrays both have tolist(); duck typing keeps numpy out of this module.
     tolist = getattr(value, "tolist", None)
@@ -26,6 +28,7 @@ def _plain(value: Any) -> Any:
 
 
 _ENCODER = json.JSONEncoder(separators=(",", ":"), allow_nan=False, ensure_ascii=False, default=_plain)
+_FAST_OPTIONS = orjson.OPT_SERIALIZE_NUMPY | orjson.OPT_NON_STR_KEYS
 
 
 def _find_non_finite(obj: Any, path: str) -> str | None:
@@ -54,6 +57,14 @@ def encode(obj: dict[str, Any]) -> bytes:
     ValueError
         If a value is NaN or infinite (the message names the field), or not serialisable.
     """
+    # orjson is ten times faster than json (telemetry runs 13 000 messages a second) but writes NaN
+    # as null: any null, which None also gives, sends the message through the strict encoder.
+    try:
+        fast = orjson.dumps(obj, default=_plain, option=_FAST_OPTIONS)
+    except (TypeError, orjson.JSONEncodeError):
+        fast = None
+    if fast is not None and b"null" not in fast:
+        return fast
     try:
         return _ENCODER.encode(obj).encode("utf-8")
     except ValueError as exc:
