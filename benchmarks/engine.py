@@ -16,7 +16,8 @@ Measures, in one run of this script:
 
 Only the engine is timed: disturbance tables are sampled beforehand (their cost is printed apart) and
 the kernel is compiled (or loaded from numba's cache) before the clocks start. The process is pinned
-to one CPU; each figure is the best of ``--repeats``. ``--json`` prints one line.
+to one CPU; each figure is the best of ``--repeats`` by wall time (``by_cpu_time`` repeats them by
+the process's CPU time, for a shared box). ``--json`` prints one line.
 
     .venv/bin/python benchmarks/engine.py [--json]
 """
@@ -76,50 +77,69 @@ def make_sim(scenario, p, controllers) -> Simulation:
                       cascade=scenario.speed_cascade, record_every=scenario.record_every)
 
 
-def time_single(scenario, p, controllers, dist, repeats: int) -> float:
-    """Best wall time of one run through ``dist`` in the runner's blocks."""
-    best = np.inf
+class Clocks:
+    """Wall and CPU time of what runs inside ``with``, summed over uses (the box may be shared)."""
+
+    def __init__(self):
+        self.wall = self.cpu = 0.0
+
+    def __enter__(self):
+        self._wall, self._cpu = time.perf_counter(), time.process_time()
+
+    def __exit__(self, *exc):
+        self.wall += time.perf_counter() - self._wall
+        self.cpu += time.process_time() - self._cpu
+
+
+def best(runs: list[Clocks]) -> Clocks:
+    out = Clocks()
+    out.wall, out.cpu = min(r.wall for r in runs), min(r.cpu for r in runs)
+    return out
+
+
+def time_single(scenario, p, controllers, dist, repeats: int) -> Clocks:
+    """Best times of one run through ``dist`` in the runner's blocks."""
+    runs = []
     for _ in range(repeats):
         sim = make_sim(scenario, p, controllers)
-        start = time.perf_counter()
-        for k0 in range(0, dist.shape[0], BLOCK_PERIODS):
-            sim.advance(dist[k0:k0 + BLOCK_PERIODS])
-        best = min(best, time.perf_counter() - start)
+        runs.append(Clocks())
+        with runs[-1]:
+            for k0 in range(0, dist.shape[0], BLOCK_PERIODS):
+                sim.advance(dist[k0:k0 + BLOCK_PERIODS])
         assert sim.status == 0 and sim.k == dist.shape[0], "the benchmark run must not diverge"
-    return best
+    return best(runs)
 
 
-def time_batch(scenario, p, controllers, n_members: int, seconds: float, repeats: int) -> float:
-    """Best wall time of ``BatchSimulation.advance_with`` over ``seconds``, tables sampled outside the clock."""
+def time_batch(scenario, p, controllers, n_members: int, seconds: float, repeats: int) -> Clocks:
+    """Best times of ``BatchSimulation.advance_with`` over ``seconds``, tables sampled outside the clock."""
     op = trim_mill(p)
     tables = [DisturbanceTable(scenario, p, op, seed) for seed in range(1, n_members + 1)]
     n_total = int(round(seconds / scenario.control_period_s))
     blocks = [np.stack([t.block(k0, min(k0 + BLOCK_PERIODS, n_total)) for t in tables], axis=-1)
               for k0 in range(0, n_total, BLOCK_PERIODS)]
-    best = np.inf
+    runs = []
     for _ in range(repeats):
         batch = BatchSimulation([BatchMember(p, controllers, t, scenario.speed_cascade) for t in tables],
                                 period_s=scenario.control_period_s, substeps=scenario.substeps,
                                 record_every=scenario.record_every)
-        elapsed = 0.0
+        runs.append(Clocks())
         for dist in blocks:
-            start = time.perf_counter()
-            batch.advance_with(dist)
-            elapsed += time.perf_counter() - start
+            with runs[-1]:
+                batch.advance_with(dist)
         assert batch.running.all(), "the benchmark batch must not diverge"
-        best = min(best, elapsed)
-    return best
+    return best(runs)
 
 
-def time_solve_ivp(scenario, p, controllers, dist, seconds: float) -> float:
-    """Wall time of integrate_reference over ``seconds`` from t = 1 s (the engine brings it there)."""
+def time_solve_ivp(scenario, p, controllers, dist, seconds: float) -> Clocks:
+    """Times of integrate_reference over ``seconds`` from t = 1 s (the engine brings it there)."""
     start_k = int(round(1.0 / scenario.control_period_s))
     n = int(round(seconds / scenario.control_period_s))
     sim = make_sim(scenario, p, controllers)
     sim.advance(dist[:start_k])
-    start = time.perf_counter()
-    integrate_reference(sim, dist[start_k:start_k + n])
-    return time.perf_counter() - start
+    clocks = Clocks()
+    with clocks:
+        integrate_reference(sim, dist[start_k:start_k + n])
+    return clocks
 
 
 def main() -> None:
@@ -142,11 +162,12 @@ def main() -> None:
     BatchSimulation([BatchMember(p, controllers, DisturbanceTable(scenario, p, trim_mill(p), 1))] * 2).advance(10)
     warmup_s = time.perf_counter() - start
 
-    single_s = time_single(scenario, p, controllers, dist, args.repeats)
-    rtf_single = SINGLE_SECONDS / single_s
-    rtf_batch = {str(n): n * args.batch_seconds / time_batch(scenario, p, controllers, n, args.batch_seconds, args.repeats)
-                 for n in BATCH_SIZES}
-    rtf_peer = args.peer_seconds / time_solve_ivp(scenario, p, controllers, dist, args.peer_seconds)
+    single = time_single(scenario, p, controllers, dist, args.repeats)
+    batches = {str(n): time_batch(scenario, p, controllers, n, args.batch_seconds, args.repeats) for n in BATCH_SIZES}
+    peer = time_solve_ivp(scenario, p, controllers, dist, args.peer_seconds)
+    rtf_single = SINGLE_SECONDS / single.wall
+    rtf_batch = {n: int(n) * args.batch_seconds / c.wall for n, c in batches.items()}
+    rtf_peer = args.peer_seconds / peer.wall
 
     result = {
         "rtf_single": round(rtf_single, 1),
@@ -155,6 +176,9 @@ def main() -> None:
         "machine": machine(),
         "rtf_solve_ivp": round(rtf_peer, 3),
         "us_per_member_period": {n: round(1e3 / v, 3) for n, v in rtf_batch.items()},
+        "by_cpu_time": {"rtf_single": round(SINGLE_SECONDS / single.cpu, 1),
+                        "rtf_batch": {n: round(int(n) * args.batch_seconds / c.cpu, 1) for n, c in batches.items()},
+                        "rtf_solve_ivp": round(args.peer_seconds / peer.cpu, 3)},
         "settings": {"single_s": SINGLE_SECONDS, "batch_s": args.batch_seconds,
                      "solve_ivp_s": f"{args.peer_seconds:g} from t = 1 s, scaled", "repeats": args.repeats,
                      "record_every": scenario.record_every, "one_cpu": hasattr(os, "sched_setaffinity")},
@@ -164,12 +188,13 @@ def main() -> None:
         print(json.dumps(result))
         return
     print(f"machine: {result['machine']}")
-    print(f"one 60 s plant-wide run: {rtf_single:,.0f}x real time ({single_s / n_single * 1e6:.2f} us per period)")
+    print(f"one 60 s plant-wide run: {rtf_single:,.0f}x real time ({single.wall / n_single * 1e6:.2f} us per period)")
     for n, v in rtf_batch.items():
         print(f"batch of {n:>3}: {v:,.0f}x real time in aggregate ({1e3 / v:.3f} us per member-period)")
     print(f"solve_ivp peer: {rtf_peer:.3f}x real time ({args.peer_seconds:g} s from t = 1 s, scaled); "
           f"engine speed-up {rtf_single / rtf_peer:,.0f}x")
     print(f"outside the clock: disturbance table {table_us:.2f} us per period, compile/load {warmup_s:.1f} s")
+    print(f"by CPU time instead of wall time: {result['by_cpu_time']}")
 
 
 if __name__ == "__main__":

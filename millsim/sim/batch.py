@@ -8,16 +8,22 @@ state lives in the batch's arrays, so its events (``set_setpoint``, ``switch_con
 member's trajectory is the one it would have alone.
 """
 from dataclasses import dataclass
-from typing import Sequence
+from typing import Protocol, Sequence
 
 import numpy as np
 
 from millsim.control.base import LooperController
 from millsim.errors import ScenarioError
 from millsim.params import MillParams
-from millsim.signals import DisturbanceTable
 from millsim.sim import kernel
 from millsim.sim.engine import Block, EngineArrays, Simulation, member_block, record_buffer
+
+
+class DisturbanceSource(Protocol):
+    """What a member draws its disturbances from, ``millsim.signals.DisturbanceTable`` for instance."""
+
+    def block(self, k0: int, k1: int) -> np.ndarray:
+        """The SI disturbance vectors of control periods ``k0 <= k < k1``, (k1 - k0, n_disturbances)."""
 
 
 @dataclass(frozen=True)
@@ -26,7 +32,7 @@ class BatchMember:
 
     params: MillParams
     controllers: list[LooperController]
-    disturbances: DisturbanceTable
+    disturbances: DisturbanceSource
     cascade: bool = False
 
 
@@ -49,9 +55,9 @@ class BatchSimulation:
         for i, (sim, table) in enumerate(zip(self.members, self.tables)):
             if not np.array_equal(sim.plant, first.plant):
                 raise ScenarioError(f"members.{i}: a batch runs one mill; this member's plant differs from member 0's")
-            if table.layout != sim.layout or not np.isclose(table.period_s, period_s):
-                raise ScenarioError(f"members.{i}.disturbances: sampled every {table.period_s:g} s for "
-                                    f"{table.layout.n_stands} stands, not every {period_s:g} s for {sim.layout.n_stands}")
+            sampled = getattr(table, "period_s", period_s)
+            if not np.isclose(sampled, period_s):
+                raise ScenarioError(f"members.{i}.disturbances: sampled every {sampled:g} s, not every {period_s:g} s")
         self.plant, self.layout = first.plant, first.layout
         self.period_s, self.substeps, self.record_every = period_s, substeps, record_every
         self.arrays = EngineArrays(len(self.members), self.layout.n_stands)
@@ -74,7 +80,11 @@ class BatchSimulation:
         dist = np.zeros((n_periods, lay.n_disturbances, self.n_members))
         for b, (sim, table) in enumerate(zip(self.members, self.tables)):
             if sim.status == kernel.OK:
-                dist[:, :, b] = table.block(self.k, self.k + n_periods)
+                block = table.block(self.k, self.k + n_periods)
+                if block.shape != dist.shape[:2]:
+                    raise ScenarioError(f"members.{b}.disturbances: a block of shape {block.shape}, "
+                                        f"expected {dist.shape[:2]}")
+                dist[:, :, b] = block
         return self.advance_with(dist)
 
     def advance_with(self, dist: np.ndarray) -> list[Block]:

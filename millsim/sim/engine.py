@@ -138,8 +138,8 @@ class EngineArrays:
     def member(self, b: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         c, lane = divmod(b, self.width)
         n = self.n_stands
-        cs = kernel._member_columns(self.cs[c], n - 1, self.width, lane).T
-        return self.x[c, :, lane], cs, kernel._member_columns(self.bank[c], n, self.width, lane)
+        cs = kernel.member_columns(self.cs[c], n - 1, self.width, lane).T
+        return self.x[c, :, lane], cs, kernel.member_columns(self.bank[c], n, self.width, lane)
 
     def kernel_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         return self.x, self.cs, self.bank
@@ -161,7 +161,8 @@ def member_block(rec: np.ndarray, arrays: EngineArrays, b: int, k0: int, done: i
     count = ks.size
     c, lane = divmod(b, arrays.width)
     own = rec[c, :count].reshape(count, rec.shape[-1] // arrays.width, arrays.width)[..., lane]
-    n_states, n_inputs, m = bank.table.shape[1] * 5 - 4, bank.table.shape[1] * 2 - 1, bank.table.shape[1] - 1
+    n = arrays.n_stands
+    n_states, n_inputs, m = 5 * n - 4, 2 * n - 1, n - 1
     x, u = own[:, :n_states], own[:, n_states:n_states + n_inputs]
     outputs = own[:, n_states + n_inputs:].reshape(count, 3, 2, m).transpose(0, 1, 3, 2)  # (count, part, m, 2)
     u0, u1, s = outputs[:, 0], outputs[:, 1], outputs[:, 2]
@@ -174,7 +175,11 @@ def member_block(rec: np.ndarray, arrays: EngineArrays, b: int, k0: int, done: i
 
 
 class Simulation:
-    """A mill under its looper controllers, advanced in blocks of control periods from the trim."""
+    """A mill under its looper controllers, advanced in blocks of control periods from the trim.
+
+    ``x``, ``cs`` and ``bank`` are views of the kernel's arrays (assigning ``x`` or ``cs`` copies into
+    them); a Block's records are views of one buffer per ``advance``.
+    """
 
     def __init__(self, p: MillParams, controllers: list[LooperController], *, period_s: float = 1e-3,
                  substeps: int = 1, cascade: bool = False, record_every: int = 1):

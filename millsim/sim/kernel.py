@@ -1,29 +1,34 @@
 """The compiled hot path: the plant right-hand side, RK4 and the sampled looper controllers, in numba.
 
 One code path serves a single run and a batch. Runs ("members") are advanced in chunks of ``width``
-members (``chunk_width``: all of them up to what a row holds). Every quantity of a chunk is a row of
-``ROW`` floats holding that quantity for every stand (or looper) and member, ``row * ROW + i * width + b``,
-and the loops run over a whole row. So a single run is vectorised across its stands and loopers, a
-batch across stands and members; the row stride is a compile-time constant, which lets LLVM prove
-the rows independent and turn every loop into SIMD instructions. A chunk runs a whole block of periods
-while its working set stays in the L1 cache; chunks are independent and run one after the other.
+members (``chunk_width``: as many as a row holds). Every quantity of a chunk is a row of ``ROW``
+floats holding it for every stand (or looper) and member, stand ``i`` of member ``b`` at
+``row * ROW + i * width + b``, and the loops run over whole rows: a single run is vectorised across
+its stands and loopers, a batch across stands and members. The row stride is a compile-time
+constant, which lets LLVM prove the rows independent and turn every loop into SIMD instructions;
+indices are unsigned (``_at``) so that numba adds no negative-index wraparound, which would make LLVM
+gather element by element. Loops over a row run to a multiple of ``PAD`` entries, the entries past
+the last stand being scratch, so no loop ends in a scalar remainder.
 
-Rows hold stand ``i`` (or looper ``i``) of member ``b`` at ``i * width + b``. Loops over a row run to a
-multiple of ``PAD`` entries, the entries past the last stand being scratch, so no loop ends in a
-scalar remainder. The engine's arrays keep the public state layout of ``millsim.physics.mill.Layout``
-member by member; a chunk's state is converted to the working rows on the way in and out.
-
-Parameters are flat float tables indexed by the named rows and slots below (``pack_plant`` and
-``Bank`` in ``millsim.sim.engine`` fill them); scratch is allocated once per ``advance``.
+The engine's arrays keep the public state layout of ``millsim.physics.mill.Layout`` member by member;
+a chunk's state is converted to the working rows on the way in and out. The periods are taken in
+tiles, every chunk running through a tile while its disturbances and the chunk's working set are in
+the cache. Parameters are flat float tables indexed by the named rows and slots below
+(``engine.pack_plant`` and ``engine.Bank`` fill them); scratch is allocated once per ``advance``.
+Array arguments are not inlined into loops at numba level (that would add reference counting to
+every iteration); small numeric helpers are.
 
 ``millsim.physics.mill.rhs`` is the readable reference this file is tested against
-(tests/sim/test_kernel.py). The arithmetic follows it with exact rewrites for speed:
+(tests/sim/test_kernel.py, with a plain numpy version of the controllers). The arithmetic follows
+it with exact rewrites for speed:
 
 * sin(theta +/- angle) is expanded with the strip angles' sines and cosines (no arctan);
 * the forward slip S_f = (R/h) gamma^2 = tan^2(phi), so 1 + S_f = 1 / cos^2(phi);
 * what depends only on the gauges and resistances (the tension-free neutral angle, sqrt(h/R),
   sections, gauge ratios) is recomputed when those disturbances change, not at every stage;
-* divisions by constants (time constants, inertias, the paper's units) are multiplications.
+* divisions by constants (time constants, inertias, the paper's units) are multiplications;
+* the ISMC surface s = G (x - R) only needs G R, so the kernel integrates G A and G B (2x7, 2x2)
+  instead of the 7-state integral R.
 
 sin and cos are the fdlibm polynomial kernels after a Cody-Waite reduction (``_sincos``), which LLVM
 vectorises, unlike calls into libm (numba has no SVML with this llvmlite). Disturbances are held over
@@ -62,10 +67,10 @@ B_GA, B_GB = 91, 105  # G A (2x7) and G B (2x2): all the surface needs of the no
 BANK_SLOTS = 122
 
 # --- controller state of a member: cs[column, looper] -------------------------------------------------
-# CS_GR: G [x(t0) + int(A x + B u_nom)], so that s = G x - CS_GR (eq 25)
-CS_Q, CS_P, CS_GR, CS_XPREV, CS_UNOM, CS_THETA_EST, CS_STARTED, CS_ULAST = 0, 1, 2, 4, 11, 13, 14, 15
-CS_U0, CS_U1, CS_S, CS_APPLIED_REL = 17, 19, 21, 23  # this period's outputs, kept for the records
-CS_SIZE = 24
+# CS_GR: G [x(t0) + int(A x + B u_nom)], so that s = G x - CS_GR (eq 25); CS_GAX: G A x at the last sample
+CS_Q, CS_P, CS_GR, CS_GAX, CS_UNOM, CS_THETA_EST, CS_STARTED, CS_ULAST = 0, 1, 2, 4, 6, 8, 9, 10
+CS_U0, CS_U1, CS_S, CS_APPLIED_REL = 12, 14, 16, 18  # this period's outputs, kept for the records
+CS_SIZE = 19
 
 # --- a chunk's working rows ---------------------------------------------------------------------------
 X_THETA, X_OMEGA, X_SIGMA, X_TORQUE, X_SPEED = range(5)  # by looper, X_SPEED by stand
@@ -98,7 +103,13 @@ def chunk_width(n_stands: int, n_members: int) -> int:
 def _at(row, q):
     """Index of entry ``q`` of ``row``. Unsigned, so numba skips its negative-index wraparound, whose
     selects would stop LLVM from loading consecutive entries as one vector."""
-    return np.uint64(row * ROW + q)
+    return _u(row * ROW + q)
+
+
+@nb.njit(inline="always", **JIT)
+def _u(i):
+    """An index known to be non-negative, unsigned for the same reason as ``_at``."""
+    return np.uint64(i)
 
 
 @nb.njit(inline="always", **JIT)
@@ -141,9 +152,9 @@ def _to_working(xp, n, width, xw):
     xw[:] = 0.0
     for row in range(4):  # theta, omega, sigma, T_u: the first four blocks of the layout
         for q in range(mw):
-            xw[_at(row, q)] = xp[row * mw + q]
+            xw[_at(row, q)] = xp[_u(row * mw + q)]
     for q in range(n * width):
-        xw[_at(X_SPEED, q)] = xp[4 * mw + q]
+        xw[_at(X_SPEED, q)] = xp[_u(4 * mw + q)]
 
 
 @nb.njit(**JIT)
@@ -151,9 +162,9 @@ def _to_public(xw, n, width, xp):
     mw = (n - 1) * width
     for row in range(4):
         for q in range(mw):
-            xp[row * mw + q] = xw[_at(row, q)]
+            xp[_u(row * mw + q)] = xw[_at(row, q)]
     for q in range(n * width):
-        xp[4 * mw + q] = xw[_at(X_SPEED, q)]
+        xp[_u(4 * mw + q)] = xw[_at(X_SPEED, q)]
 
 
 @nb.njit(**JIT)
@@ -195,6 +206,8 @@ def _gauge_terms(plant, d, width, terms):
 
 @nb.njit(inline="always", **JIT)
 def _gather_period(dist, k, b0, width, dc):
+    """Period ``k``'s disturbances of members ``b0 ...`` from ``dist`` (n_periods, n_dist, N) into ``dc``: the
+    public layout, ``width`` members side by side; spare members repeat the last one."""
     last = dist.shape[2] - 1
     for row in range(dist.shape[1]):
         for b in range(width):
@@ -219,9 +232,9 @@ def _update_gauge_terms(plant, d, width, terms):
 @nb.njit(inline="always", **JIT)
 def _stage(xin, d, uw, terms, pl, n, width, scratch, x0, acc, xnext, c, first, last):
     """One evaluation k = dx/dt of a chunk of ``n`` stands at ``xin``, folded into the Runge-Kutta sums
-    of ``_rk4_step``; ``d`` is the period's disturbances (the public layout, ``width`` members side by
-    side, flattened), ``uw`` the actuator references. ``scratch`` is (2, 2 * ROW). Inlined, so the
-    flags fold away.
+    of ``_rk4_step``; ``d`` is the period's disturbances (``_gather_period``, with PAD spare entries at
+    the end), ``uw`` the actuator references. ``scratch`` is (2, 2 * ROW). Inlined, so the flags fold
+    away.
 
     Only the state entries are meaningful; the padded entries past them hold whatever they compute.
     """
@@ -231,11 +244,11 @@ def _stage(xin, d, uw, terms, pl, n, width, scratch, x0, acc, xnext, c, first, l
         tension[b] = pl[_at(P_BOUNDARY_TENSION, b)]
         tension[nw + b] = pl[_at(P_BOUNDARY_TENSION, width + b)]
     for q in range(mw):
-        tension[width + q] = xin[_at(X_SIGMA, q)]
+        tension[_u(width + q)] = xin[_at(X_SIGMA, q)]
     for q in range(_padded(nw)):
-        _, cos_phi = _sincos(terms[_at(T_BASE, q)] + terms[_at(T_TENSION_GAIN, q)] * (tension[np.uint64(width + q)] - tension[q]))
+        _, cos_phi = _sincos(terms[_at(T_BASE, q)] + terms[_at(T_TENSION_GAIN, q)] * (tension[_u(width + q)] - tension[q]))
         slip1[q] = 1.0 / (cos_phi * cos_phi)  # 1 + S_f
-        _fold(X_SPEED, q, (uw[_at(U_SPEED, q)] + d[3 * mw + q] - xin[_at(X_SPEED, q)]) * pl[_at(P_INV_T_ASR, q)],
+        _fold(X_SPEED, q, (uw[_at(U_SPEED, q)] + d[_u(3 * mw + q)] - xin[_at(X_SPEED, q)]) * pl[_at(P_INV_T_ASR, q)],
               x0, acc, xnext, c, first, last)
     for q in range(_padded(mw)):
         arm = pl[_at(P_ARM, q)]
@@ -251,13 +264,13 @@ def _stage(xin, d, uw, terms, pl, n, width, scratch, x0, acc, xnext, c, first, l
         load = sigma * terms[_at(T_SECTION, q)] * f3 + terms[_at(T_WEIGHT, q)] * ct
         # (1 - S_b^{j+1}) V_{j+1} = (h_{j+1}/h_j)(1 + S_f^{j+1}) V_{j+1}
         gap = (slip1[q] * xin[_at(X_SPEED, q)]
-               - terms[_at(T_RATIO, q)] * slip1[np.uint64(width + q)] * xin[_at(X_SPEED, width + q)]
-               + d[mw + q])
+               - terms[_at(T_RATIO, q)] * slip1[_u(width + q)] * xin[_at(X_SPEED, width + q)]
+               + d[_u(mw + q)])
         _fold(X_THETA, q, omega, x0, acc, xnext, c, first, last)
-        _fold(X_OMEGA, q, (torque - load + d[q]) * pl[_at(P_INV_INERTIA, q)],
+        _fold(X_OMEGA, q, (torque - load + d[_u(q)]) * pl[_at(P_INV_INERTIA, q)],
               x0, acc, xnext, c, first, last)
         _fold(X_SIGMA, q, pl[_at(P_E_OVER_SPAN, q)] * (f3 * omega - gap), x0, acc, xnext, c, first, last)
-        _fold(X_TORQUE, q, (uw[_at(U_TORQUE, q)] + d[2 * mw + q] - torque) * pl[_at(P_INV_T_ATR, q)],
+        _fold(X_TORQUE, q, (uw[_at(U_TORQUE, q)] + d[_u(2 * mw + q)] - torque) * pl[_at(P_INV_T_ATR, q)],
               x0, acc, xnext, c, first, last)
 
 
@@ -337,29 +350,29 @@ def _looper_outputs(xw, csc, bankc, period, width, mw, uw):
     """u0 = K x, the ISMC term, the torque reference and each looper's own speed correction.
 
     ISMC, eqs (25)-(26): s = G x - G [x(t0) + int(A x + B u_nom)], the integral by the trapezoidal rule,
-    u1 = -rho s / (|s| + eps). The surface is integrated for every looper and used where ``sliding``;
-    elsewhere it restarts at s = 0 when next used.
+    u1 = -rho s / (|s| + eps); only G times the integral is kept, the surface needing nothing else. It is
+    integrated for every looper and used where ``sliding``; elsewhere it restarts at s = 0 when next used.
     """
     for q in range(mw):
         xa = _sample(xw, csc, bankc, width, q)
         sliding = bankc[_at(B_SLIDING, q)] != 0.0
         started = csc[_at(CS_STARTED, q)] != 0.0
-        unom0, unom1 = csc[_at(CS_UNOM, q)], csc[_at(CS_UNOM + 1, q)]
-        g0, g1, k0, k1 = 0.0, 0.0, 0.0, 0.0
-        ga0 = bankc[_at(B_GB, q)] * unom0 + bankc[_at(B_GB + 1, q)] * unom1
-        ga1 = bankc[_at(B_GB + 2, q)] * unom0 + bankc[_at(B_GB + 3, q)] * unom1
+        g0, g1, a0, a1, k0, k1 = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
         for c in range(7):
             x = xa[c]
-            mid = 0.5 * (csc[_at(CS_XPREV + c, q)] + x)
             g0 += bankc[_at(B_G_PROJ + c, q)] * x
             g1 += bankc[_at(B_G_PROJ + 7 + c, q)] * x
-            ga0 += bankc[_at(B_GA + c, q)] * mid
-            ga1 += bankc[_at(B_GA + 7 + c, q)] * mid
+            a0 += bankc[_at(B_GA + c, q)] * x
+            a1 += bankc[_at(B_GA + 7 + c, q)] * x
             k0 += bankc[_at(B_GAIN + c, q)] * x
             k1 += bankc[_at(B_GAIN + 7 + c, q)] * x
-            csc[_at(CS_XPREV + c, q)] = x
-        gr0 = csc[_at(CS_GR, q)] + period * ga0 if started else g0  # s(t0) = 0
-        gr1 = csc[_at(CS_GR + 1, q)] + period * ga1 if started else g1
+        unom0, unom1 = csc[_at(CS_UNOM, q)], csc[_at(CS_UNOM + 1, q)]
+        # G A x by the trapezoidal rule over the period, plus G B u_nom
+        rate0 = 0.5 * (csc[_at(CS_GAX, q)] + a0) + bankc[_at(B_GB, q)] * unom0 + bankc[_at(B_GB + 1, q)] * unom1
+        rate1 = 0.5 * (csc[_at(CS_GAX + 1, q)] + a1) + bankc[_at(B_GB + 2, q)] * unom0 + bankc[_at(B_GB + 3, q)] * unom1
+        csc[_at(CS_GAX, q)], csc[_at(CS_GAX + 1, q)] = a0, a1
+        gr0 = csc[_at(CS_GR, q)] + period * rate0 if started else g0  # s(t0) = 0
+        gr1 = csc[_at(CS_GR + 1, q)] + period * rate1 if started else g1
         s0, s1 = g0 - gr0, g1 - gr1
         gain = -bankc[_at(B_RHO, q)] / (math.sqrt(s0 * s0 + s1 * s1) + bankc[_at(B_EPSILON, q)])
         u1a = gain * s0 if sliding else 0.0
@@ -403,8 +416,9 @@ def _row_layout(per_member: np.ndarray, width: int) -> np.ndarray:
     return rows.reshape(-1)
 
 
-def _member_columns(rows: np.ndarray, n_columns: int, width: int, b: int = 0) -> np.ndarray:
-    """The per-member table (n_rows, n_columns) of member ``b`` in chunk rows (a view)."""
+def member_columns(rows: np.ndarray, n_columns: int, width: int, b: int = 0) -> np.ndarray:
+    """The per-member table (n_rows, n_columns) of member ``b`` of a chunk's rows (a view: writing it writes
+    the rows)."""
     return rows.reshape(-1, ROW)[:, :n_columns * width].reshape(-1, n_columns, width)[..., b]
 
 
@@ -441,7 +455,8 @@ def plant_rhs(x, u, d, plant, out):
         uw[U_TORQUE * ROW:U_TORQUE * ROW + m * width] = u[:m, members].reshape(-1)
         uw[U_SPEED * ROW:U_SPEED * ROW + n * width] = u[m:, members].reshape(-1)
         terms = np.full(T_ROWS * ROW, np.nan)
-        dc = np.ascontiguousarray(d[:, members], dtype=float).reshape(-1)
+        dc = np.zeros(d.shape[0] * width + PAD)  # the padded loops read up to PAD past the end
+        dc[:d.shape[0] * width] = d[:, members].reshape(-1)
         _update_gauge_terms(plant, dc, width, terms)
         k = np.zeros_like(xw)
         _derivative(xw, dc, uw, terms, pl, n, width, k)
@@ -462,7 +477,7 @@ def control_step(x, cs, bank, period, u, u0_out, u1_out, s_out):
     csc, bankc = _row_layout(np.asarray(cs, dtype=float).T, 1), _row_layout(np.asarray(bank.table, dtype=float), 1)
     uw = np.zeros(U_ROWS * ROW)
     _control(xw, csc, bankc, float(period), 1, m, uw)
-    cs[...] = _member_columns(csc, m, 1).T
+    cs[...] = member_columns(csc, m, 1).T
     u[:m], u[m:] = uw[U_TORQUE * ROW:U_TORQUE * ROW + m], uw[U_SPEED * ROW:U_SPEED * ROW + m + 1]
     u0_out[...], u1_out[...], s_out[...] = cs[:, CS_U0:CS_U0 + 2], cs[:, CS_U1:CS_U1 + 2], cs[:, CS_S:CS_S + 2]
 
@@ -495,13 +510,13 @@ def _record(xw, csc, uw, n, width, rec):
     _to_public(xw, n, width, rec)
     base = 4 * mw + nw
     for q in range(mw):
-        rec[base + q] = uw[_at(U_TORQUE, q)]
+        rec[_u(base + q)] = uw[_at(U_TORQUE, q)]
     for q in range(nw):
-        rec[base + mw + q] = uw[_at(U_SPEED, q)]
+        rec[_u(base + mw + q)] = uw[_at(U_SPEED, q)]
     base += mw + nw
     for col in range(6):  # u0, u1, s: column CS_U0 + col is component col % 2 of part col // 2
         for q in range(mw):
-            rec[base + col * mw + q] = csc[_at(CS_U0 + col, q)]
+            rec[_u(base + col * mw + q)] = csc[_at(CS_U0 + col, q)]
 
 
 @nb.njit(inline="always", **JIT)
@@ -600,7 +615,7 @@ def advance(x, cs, bank, plant, dist, period, substeps, k_offset, record_every, 
     xw, hold_x = np.zeros((n_chunks, n_work)), np.zeros((n_chunks, n_work))
     terms, hold_cs = np.full((n_chunks, T_ROWS * ROW), np.nan), cs.copy()
     scratch = (np.zeros(U_ROWS * ROW), np.zeros(n_work), np.zeros(n_work), np.zeros(n_work), np.zeros((2, 2 * ROW)),
-               np.empty(dist.shape[1] * width))
+               np.zeros(dist.shape[1] * width + PAD))  # the padded loops read up to PAD past the end
     running = np.zeros(n_chunks, dtype=np.bool_)
     done[:] = 0
     for c in range(n_chunks):
