@@ -188,6 +188,10 @@ class Scenario(_Model):
     def controller_sets(self) -> list[ControllerSet]:
         return [ControllerSet(label=c, default=c) if isinstance(c, str) else c for c in self.controllers]
 
+    def coil_change_schedules(self) -> list[str]:
+        """The schedules the coil-change events switch to, in order, each once."""
+        return list(dict.fromkeys(ev.schedule for ev in self.events if ev.kind == "coil-change"))
+
     def window_start_s(self) -> float:
         """KPIs are taken after the first disturbance or event starts (t = 1 s in the paper)."""
         if self.kpi_window_start_s is not None:
@@ -215,6 +219,16 @@ def load_scenario(path: str | Path) -> Scenario:
     except yaml.YAMLError as exc:
         raise ScenarioError(f"scenario {path}: not valid YAML: {str(exc).splitlines()[0]}") from None
     return parse_scenario(doc)
+
+
+def load_coil_schedules(scenario: Scenario, scenario_path: Path | None, schedules_dir: Path | None = None) -> dict:
+    """The schedules of the scenario's coil-change events by name, each looked up where the scenario's own
+    schedule would be (``resolve_schedule_path``)."""
+    from millsim.schedule import load_schedule
+
+    return {name: load_schedule(resolve_schedule_path(scenario.model_copy(update={"schedule": name}), scenario_path,
+                                                      schedules_dir))
+            for name in scenario.coil_change_schedules()}
 
 
 def resolve_schedule_path(scenario: Scenario, scenario_path: Path | None, schedules_dir: Path | None = None) -> Path:

@@ -9,7 +9,7 @@ from millsim.params import entry_thickness_per_stand
 from millsim.physics.linearize import looper_model, mill_model
 from millsim.physics.trim import isolated_looper, printed_operating_point, trim_mill
 from millsim.runner import compare_controllers
-from millsim.scenario import load_scenario, resolve_schedule_path
+from millsim.scenario import load_coil_schedules, load_scenario, resolve_schedule_path
 from millsim.schedule import Schedule, load_schedule, to_params
 from millsim.units import DEG, KNM, MM, MPA
 
@@ -56,7 +56,8 @@ def simulate_report(scenario_path, controllers: list[str] | None = None):
     if controllers:
         scenario = scenario.model_copy(update={"controllers": list(controllers)})
     schedule = load_schedule(resolve_schedule_path(scenario, path))
-    report = compare_controllers(scenario, schedule, keep_results=True)
+    report = compare_controllers(scenario, schedule, keep_results=True,
+                                 coil_schedules=load_coil_schedules(scenario, path))
     runs = {label: results[0] for label, results in report.pop("_runs").items()}
     return report, runs
 

@@ -140,6 +140,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--update-baselines", action="store_true")
     p.add_argument("--dask", metavar="tcp://HOST:8786")
     p.add_argument("--workers", type=int)
+    p.add_argument("--ismc-rho", type=float, metavar="RHO",
+                   help="override rho of every ismc-hinf design; 0 switches the sliding-mode term off, a deliberately "
+                        "worse controller that shows the suite catching a regression (baselines are not updated)")
     p.set_defaults(func=cmd_regress)
     return parser
 

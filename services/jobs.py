@@ -74,6 +74,7 @@ class RunSpec:
     mill: str
     archive_path: str
     archive_rate_hz: float
+    coil_schedules: dict = field(default_factory=dict)  # name -> Schedule, for coil-change events
 
 
 @dataclass(frozen=True)
@@ -192,7 +193,7 @@ def _run_variants(spec: RunSpec, writer) -> dict:
         results = []
         for seed in seeds:
             # the simulation is most of a variant's time; archiving it is the rest
-            result = run_scenario(scenario, spec.schedule, cs, seed,
+            result = run_scenario(scenario, spec.schedule, cs, seed, coil_schedules=spec.coil_schedules,
                                   progress=lambda f, i=done: _report_progress(spec, (i + 0.8 * f) / n_variants))
             _archive_result(writer, spec, cs, seed, result)
             done += 1
@@ -343,13 +344,20 @@ class PreparedRun:
     schedule_document: dict
     schedule_id: str
     archive_rate_hz: float
+    coil_documents: dict = field(default_factory=dict)  # name -> schedule document, for coil-change events
 
     def request(self) -> dict:
         return {"scenario": self.scenario.model_dump(mode="json"), "schedule_document": self.schedule_document,
-                "schedule_id": self.schedule_id, "archive_rate_hz": self.archive_rate_hz}
+                "schedule_id": self.schedule_id, "archive_rate_hz": self.archive_rate_hz,
+                "coil_documents": self.coil_documents}
+
+    def coil_schedules(self) -> dict:
+        from millsim.schedule import parse_schedule
+
+        return {name: parse_schedule(doc) for name, doc in self.coil_documents.items()}
 
 
-def check_run(scenario, schedule, archive_rate_hz: float, max_run_sim_s: float) -> None:
+def check_run(scenario, schedule, archive_rate_hz: float, max_run_sim_s: float, coil_schedules=None) -> None:
     """Refuse, before queuing, what the worker would only refuse later: one line naming the field."""
     from millsim.control.base import check_controller_name
     from millsim.physics.trim import trim_mill
@@ -357,7 +365,7 @@ def check_run(scenario, schedule, archive_rate_hz: float, max_run_sim_s: float) 
     from millsim.signals import DisturbanceTable
 
     p = build_mill(scenario, schedule)
-    check_events(scenario, p)
+    check_events(scenario, p, coil_schedules)
     for i, cs in enumerate(scenario.controller_sets()):
         for n in p.looper_numbers:
             try:
@@ -391,8 +399,10 @@ def prepare_run(scenario_doc, schedule_ref: Optional[str], resolve_schedule: Cal
     if update:
         scenario = parse_scenario({**scenario.model_dump(mode="json"), **update})
     schedule, document, schedule_id = resolve_schedule(schedule_ref or scenario.schedule)
-    check_run(scenario, schedule, archive_rate_hz, max_run_sim_s)
-    return PreparedRun(scenario, schedule, document, schedule_id, archive_rate_hz)
+    coils = {name: resolve_schedule(name) for name in scenario.coil_change_schedules()}
+    check_run(scenario, schedule, archive_rate_hz, max_run_sim_s, {name: c[0] for name, c in coils.items()})
+    return PreparedRun(scenario, schedule, document, schedule_id, archive_rate_hz,
+                       {name: c[1] for name, c in coils.items()})
 
 
 def load_named_scenario(name: str, directory: Optional[Path] = None):
@@ -528,7 +538,8 @@ class RunQueue:
         self._next_slot = (self._next_slot + 1) % CANCEL_SLOTS
         self._cancel[slot] = 0
         spec = RunSpec(record.id, slot, prepared.scenario, prepared.schedule, prepared.schedule_document,
-                       prepared.schedule_id, self.mill, str(self._archive_file(record.id)), prepared.archive_rate_hz)
+                       prepared.schedule_id, self.mill, str(self._archive_file(record.id)), prepared.archive_rate_hz,
+                       prepared.coil_schedules())
         record.attempts += 1
         try:
             future = self._pool.submit(execute_run, spec)
@@ -647,7 +658,8 @@ class RunQueue:
                 try:
                     req = record.request
                     prepared = PreparedRun(parse_scenario(req["scenario"]), parse_schedule(req["schedule_document"]),
-                                           req["schedule_document"], req["schedule_id"], req["archive_rate_hz"])
+                                           req["schedule_document"], req["schedule_id"], req["archive_rate_hz"],
+                                           req.get("coil_documents", {}))
                 except (MillsimError, KeyError) as exc:
                     self._finish(record, RunOutcome("failed", f"cannot resume after restart: {exc}"))
                     continue

@@ -32,9 +32,11 @@ from services.regress.suite import cases_of, load_suite
 def regress(args: argparse.Namespace, executor=None) -> int:
     """Run ``millsim regress`` with parsed ``args``; ``executor`` (left open) replaces ``--dask``/``--workers``."""
     started = dt.datetime.now(dt.UTC)
-    ismc_rho = getattr(args, "ismc_rho", None)  # hidden: a deliberately worsened ISMC, to prove the suite bites
+    ismc_rho = getattr(args, "ismc_rho", None)  # a deliberately worsened ISMC, to prove the suite bites
     if ismc_rho is not None and not ismc_rho >= 0:
         raise MillsimError(f"ismc_rho: {ismc_rho} must be >= 0")
+    if ismc_rho is not None and args.update_baselines:
+        raise MillsimError("update_baselines: refused with --ismc-rho; baselines come from the shipped controllers")
     report_dir = report_path(args.report, started)
     console = Console(stderr=True)
     timing = {}

@@ -13,6 +13,7 @@ from millsim.runner import seeds_of
 from millsim.scenario import (
     ControllerSet,
     Scenario,
+    load_coil_schedules,
     load_scenario,
     resolve_schedule_path,
 )
@@ -89,16 +90,10 @@ def load_entry(path: Path) -> SuiteScenario:
             raise MillsimError(f"name: '{scenario.name}' must be letters, digits, '.', '_' or '-' "
                                "(it names the baseline file)")
         schedule = load_schedule(resolve_schedule_path(scenario, path.resolve(), SHIPPED_SCHEDULES))
-        coils = {ev.schedule: _coil_schedule(scenario, ev.schedule, path.resolve())
-                 for ev in scenario.events if ev.kind == "coil-change"}
+        coils = load_coil_schedules(scenario, path.resolve(), SHIPPED_SCHEDULES)
     except MillsimError as exc:
         return SuiteScenario(path.stem, path, error=str(exc))
     return SuiteScenario(scenario.name, path, scenario, schedule, coils)
-
-
-def _coil_schedule(scenario: Scenario, name: str, path: Path) -> Schedule:
-    """A coil-change schedule, looked up where the scenario's own schedule would be."""
-    return load_schedule(resolve_schedule_path(scenario.model_copy(update={"schedule": name}), path, SHIPPED_SCHEDULES))
 
 
 def cases_of(entry: SuiteScenario, ismc_rho: float | None = None) -> list[Case]:

@@ -10,7 +10,7 @@ from tests.conftest import SCHEDULES
 
 
 def regress_args(*argv: str, **hidden):
-    """The Namespace ``millsim regress ARGV`` parses to, plus hidden attributes (``ismc_rho``)."""
+    """The Namespace ``millsim regress ARGV`` parses to, plus attributes set directly (``ismc_rho``)."""
     args = build_parser().parse_args(["regress", *argv])
     for name, value in hidden.items():
         setattr(args, name, value)

@@ -1,4 +1,6 @@
 """The coil-change event: the run continues on the next schedule, at its trim, on one unbroken clock."""
+import json
+
 import numpy as np
 import pytest
 
@@ -55,3 +57,19 @@ def test_events_after_a_coil_change_are_checked_against_the_next_mill():
     scenario = _scenario([{"kind": "coil-change", "time_s": 0.5, "schedule": "thick.yaml"}, setpoint])
     with pytest.raises(ScenarioError, match=r"^events\.1 \(setpoint\): looper 2: sigma_mpa=50 is outside \(0, 45"):
         check_events(scenario, to_params(thin), {"thick.yaml": thick})
+
+
+def test_simulate_finds_the_coil_schedules_next_to_the_scenario(tmp_path):
+    import subprocess
+    import sys
+
+    import yaml
+
+    doc = {"name": "coils", "schedule": str(SCHEDULES / "thin.yaml"), "duration_s": 1.0, "record_every": 10,
+           "controllers": ["hinf"], "disturbances": NOISE,
+           "events": [{"kind": "coil-change", "time_s": 0.5, "schedule": str(SCHEDULES / "medium.yaml")}]}
+    (tmp_path / "coils.yaml").write_text(yaml.safe_dump(doc))
+    out = subprocess.run([sys.executable, "-m", "services.cli", "simulate", str(tmp_path / "coils.yaml"), "--json"],
+                         capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr
+    assert set(json.loads(out.stdout)["results"]["hinf"]["loopers"]) == {str(n) for n in range(1, 7)}

@@ -104,3 +104,13 @@ def test_no_baseline_file_is_left_without_its_scenario(suite):
     for path in BASELINES.glob("*.json"):
         doc = json.loads(path.read_text())
         assert doc["scenario"] == path.stem and path.stem in names, f"{path.name} has no scenario in the suite"
+
+
+def test_ismc_rho_is_a_flag_of_millsim_regress_and_never_rewrites_baselines(tmp_path):
+    from services.cli import build_parser
+    from services.regress.run import regress
+
+    args = build_parser().parse_args(["regress", str(tmp_path), "--ismc-rho", "0", "--update-baselines"])
+    assert args.ismc_rho == 0.0
+    with pytest.raises(MillsimError, match=r"^update_baselines: refused with --ismc-rho"):
+        regress(args)

@@ -99,6 +99,22 @@ def test_named_scenario_with_overridden_controllers(client, wait_for):
     assert run["kpis"]["results"]["hinf"]["loopers"]["4"]["sigma_rms_mpa"] > 0
 
 
+def test_coil_change_run_continues_on_the_next_schedule(client, wait_for):
+    scenario = {**short_scenario("coils", duration_s=1.0), "schedule": "thin.yaml", "record_every": 10,
+                "events": [{"kind": "coil-change", "time_s": 0.5, "schedule": "medium.yaml"}]}
+    response = client.post("/runs", json={"scenario": scenario, "archive_rate_hz": 10})
+    assert response.status_code == 202, response.text
+    run = wait_finished(wait_for, client, response.json()["id"])
+    assert run["status"] == "done", run.get("error")
+    assert run["channels"][keys.looper_telemetry(3, "hsm.ismc-hinf.seed0")] == 10  # 1 s at 10 Hz, both coils
+
+
+def test_coil_change_to_an_unknown_schedule_is_422(client):
+    scenario = {**short_scenario("coils"), "events": [{"kind": "coil-change", "time_s": 0.5, "schedule": "nope.yaml"}]}
+    response = client.post("/runs", json={"scenario": scenario})
+    assert response.status_code == 422 and "schedule: 'nope.yaml' is neither" in response.text, response.text
+
+
 @pytest.mark.parametrize("body, detail", [
     ({"scenario": "no-such"}, "scenario: 'no-such' is not a scenario in scenarios/ ("),
     ({"scenario": {**short_scenario("x"), "duration_s": -1}}, "duration_s: Input should be greater than 0"),
