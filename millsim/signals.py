@@ -17,13 +17,14 @@ from millsim.physics.trim import OperatingPoint
 from millsim.scenario import LOOPER_CHANNELS, Disturbance, Scenario
 from millsim.units import CM_S, KNM, MM, MPA
 
+SAME_ON_EVERY_TARGET = ("constant", "sine", "ramp")  # the others depend on the stand or draw their own noise
 SI_PER_CHANNEL_UNIT = {"w_omega_knm": KNM, "w_xi_cm_s": CM_S, "e_t_knm": KNM, "e_v_cm_s": CM_S,
                        "exit_thickness_mm": MM, "deformation_resistance_mpa": MPA}
 
 
 @dataclass(frozen=True)
 class _Channel:
-    column: int
+    columns: list[int]  # one signal added to each of these columns
     start_s: float
     values: Callable[[np.ndarray], np.ndarray]  # elapsed time since start -> SI value
 
@@ -41,9 +42,9 @@ class DisturbanceTable:
         t = np.arange(k0, k1) * self.period_s
         out = np.zeros((k1 - k0, self.layout.n_disturbances))
         for ch in self.channels:
-            active = t >= ch.start_s - 1e-12
-            if active.any():
-                out[active, ch.column] += ch.values(t[active] - ch.start_s)
+            first = int(np.searchsorted(t, ch.start_s - 1e-12))  # t ascends: the active periods are a tail
+            if first < t.size:
+                out[first:, ch.columns] += ch.values(t[first:] - ch.start_s)[:, None]
         return out
 
 
@@ -74,10 +75,14 @@ def _column(layout: Layout, channel: str, target: int) -> int:
 
 def _compile(index, dist, scenario, p, op, layout, seed) -> list[_Channel]:
     scale = SI_PER_CHANNEL_UNIT[dist.channel]
+    targets = _targets(index, dist, p)
+    # a signal that is the same on every target is computed once (six loopers: six times less work)
+    shared = dist.signal.kind in SAME_ON_EVERY_TARGET and len(set(targets)) == len(targets)  # += adds once per column
+    groups = [targets] if shared else [[target] for target in targets]
     channels = []
-    for target in _targets(index, dist, p):
-        fn = _signal(dist, target, scenario, p, op, np.random.default_rng([seed, index, target]))
-        channels.append(_Channel(_column(layout, dist.channel, target), dist.start_s,
+    for group in groups:
+        fn = _signal(dist, group[0], scenario, p, op, np.random.default_rng([seed, index, group[0]]))
+        channels.append(_Channel([_column(layout, dist.channel, target) for target in group], dist.start_s,
                                  lambda tau, fn=fn, scale=scale: scale * fn(tau)))
     return channels
 
