@@ -31,7 +31,8 @@ it with exact rewrites for speed:
   instead of the 7-state integral R.
 
 sin and cos are the fdlibm polynomial kernels after a Cody-Waite reduction (``_sincos``), which LLVM
-vectorises, unlike calls into libm (numba has no SVML with this llvmlite). Disturbances are held over
+vectorises, unlike calls into libm (numba has no SVML with this llvmlite); the neutral angle, always
+well inside pi/4, needs only the cosine kernel (``_cos_neutral``). Disturbances are held over
 a control period (zero-order hold, like the controller output).
 """
 import math
@@ -46,7 +47,7 @@ from millsim.units import PAPER_INPUT_SI_PER_UNIT, PAPER_STATE_SI_PER_UNIT
 # makes x/0 inf as in the numpy reference and keeps zero-division checks out of the SIMD loops.
 JIT = dict(cache=True, fastmath={"contract", "nsz", "arcp"}, error_model="numpy")
 
-ROW = 64  # floats per row of a chunk: stands * members per chunk, padded to PAD, must fit
+ROW = 72  # floats per row of a chunk: stands * members per chunk, padded to PAD, must fit (7 x 10 + 2)
 PAD = 8  # loops over a row run to a multiple of this (a vector width times LLVM's interleave)
 
 # --- plant table: plant[row, stand]; looper rows use the first n - 1 columns -------------------------
@@ -141,6 +142,18 @@ def _sincos(x):
     s = -s if quadrant >= 2.0 else s
     c = -c if quadrant == 1.0 or quadrant == 2.0 else c
     return s, c
+
+
+@nb.njit(inline="always", **JIT)
+def _cos_neutral(phi):
+    """cos of a neutral angle: fdlibm's kernel, exact to about 1 ulp for |phi| <= pi/4 with no argument
+    reduction. A neutral point lies inside the bite angle (a few degrees); beyond pi/4 the slip model
+    does not hold and the result is NaN, so the run stops as diverged instead of rolling on nonsense."""
+    z = phi * phi
+    half_z = 0.5 * z
+    w = 1.0 - half_z
+    c = w + (((1.0 - w) - half_z) + z * z * (_C1 + z * (_C2 + z * (_C3 + z * (_C4 + z * (_C5 + z * _C6))))))
+    return c if z <= 0.6168502750680849 else math.nan  # (pi/4)^2
 
 
 # --- layouts ----------------------------------------------------------------------------------------------
@@ -246,7 +259,7 @@ def _stage(xin, d, uw, terms, pl, n, width, scratch, x0, acc, xnext, c, first, l
     for q in range(mw):
         tension[_u(width + q)] = xin[_at(X_SIGMA, q)]
     for q in range(_padded(nw)):
-        _, cos_phi = _sincos(terms[_at(T_BASE, q)] + terms[_at(T_TENSION_GAIN, q)] * (tension[_u(width + q)] - tension[q]))
+        cos_phi = _cos_neutral(terms[_at(T_BASE, q)] + terms[_at(T_TENSION_GAIN, q)] * (tension[_u(width + q)] - tension[q]))
         slip1[q] = 1.0 / (cos_phi * cos_phi)  # 1 + S_f
         _fold(X_SPEED, q, (uw[_at(U_SPEED, q)] + d[_u(3 * mw + q)] - xin[_at(X_SPEED, q)]) * pl[_at(P_INV_T_ASR, q)],
               x0, acc, xnext, c, first, last)

@@ -61,6 +61,13 @@ def test_sincos_is_accurate_to_a_few_ulp():
     assert np.isnan(kernel._sincos(np.nan)[1]) and np.isnan(kernel._sincos(np.inf)[0])
 
 
+def test_neutral_angle_cosine_is_exact_inside_pi_over_4_and_nan_beyond():
+    x = np.linspace(-np.pi / 4, np.pi / 4, 20001)
+    c = np.array([kernel._cos_neutral(v) for v in x])
+    assert np.all(np.abs(c - np.cos(x)) <= np.spacing(np.cos(x)))  # within 1 ulp
+    assert all(np.isnan(kernel._cos_neutral(v)) for v in (0.79, -0.79, 3.0, np.nan))
+
+
 class NumpyControllers:
     """The sampled looper controllers written plainly: u = u0 + u1, u0 = K x (eq 24), the ISMC term of
     eqs (25)-(26) with the full 7-state integral, clamps and the speed cascade."""
