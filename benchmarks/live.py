@@ -62,6 +62,20 @@ def subscriber_main(endpoint: str, mill: str, ready, stop, results) -> None:
     results.put({key: {"received": counts[key], "expected": last[key] - first[key] + 1} for key in counts})
 
 
+def bare_pacer_main(seconds: float, block_ms: float, results) -> None:
+    """The peer: a process that only sleeps to the same 5 ms deadlines and records its lag. Whatever it
+    sees (hypervisor steal, the host's scheduling) is the floor under the live mill's figures."""
+    period, lags = block_ms * 1e-3, []
+    origin = time.perf_counter()
+    for i in range(1, int(seconds / period) + 1):
+        due = origin + i * period
+        delay = due - time.perf_counter()
+        if delay > 0:
+            time.sleep(delay)
+        lags.append((time.perf_counter() - due) * 1e3)
+    results.put(lags)
+
+
 class StealSampler:
     """The hypervisor's steal time (/proc/stat) every ``interval_s``, so lag spikes can be set against
     the moments this virtual machine's CPUs were not running at all."""
@@ -135,11 +149,10 @@ def run(args) -> dict:
     import numpy as np
 
     from services.bus.zenoh_bus import ZenohBus
-    from services.live import CoilPlan, LiveConfig, LiveMill, design_coil
+    from services.live import CoilPlan, LiveConfig, LiveMill, design_coil, tune_for_real_time
     from services.server import ScheduleStore
     from services.settings import SCHEDULES_DIR
 
-    sys.setswitchinterval(0.001)  # as `millsim serve` does
     endpoint = free_endpoint()
     record_every = round(1000.0 / args.rate_hz)
     stored = ScheduleStore(None).add_file(SCHEDULES_DIR / "paper-table2.yaml")
@@ -147,6 +160,8 @@ def run(args) -> dict:
     ctx = multiprocessing.get_context("spawn")
     ready, stop, results = ctx.Event(), ctx.Event(), ctx.Queue()
     subscriber = ctx.Process(target=subscriber_main, args=(endpoint, args.mill, ready, stop, results))
+    pacer_results = ctx.Queue()
+    bare_pacer = ctx.Process(target=bare_pacer_main, args=(args.seconds, args.block_ms, pacer_results))
     archive_dir = Path(tempfile.mkdtemp(prefix="millsim-bench-")) if args.archive else None
     bus = ZenohBus.open(args.mill, listen=[endpoint])
     designer = cf.ThreadPoolExecutor(1)
@@ -161,9 +176,11 @@ def run(args) -> dict:
         mill.start()
         mill.install_coil(design)
         time.sleep(1.0)  # the first coil is swapped in and the subscription has matched
+        tune_for_real_time()  # as `millsim serve` does once it has started
         before, lag_before = bus.stats(), mill.lag.count
         with StealSampler() as steal:
             steal_before = steal.read()
+            bare_pacer.start()
             started = time.perf_counter()
             time.sleep(args.seconds)
             wall_s = time.perf_counter() - started
@@ -175,6 +192,7 @@ def run(args) -> dict:
         stop.set()
         seen = results.get(timeout=30) if subscriber.is_alive() or not results.empty() else {}
         subscriber.join(10)
+        bare_lags_ms = np.asarray(pacer_results.get(timeout=30) if bare_pacer.pid is not None else [0.0])
         bus.close()
         designer.shutdown()
     lags_ms = mill.lag.values_s()[lag_before - mill.lag.count:] * 1e3 if mill.lag.count > lag_before else np.zeros(1)
@@ -194,6 +212,9 @@ def run(args) -> dict:
                    "max": float(lags_ms.max())},
         "lag_p99_per_block": float(np.percentile(lags_ms, 99)) / block_ms,
         "blocks_over_10ms": int((lags_ms > LAG_LIMIT_MS).sum()), "blocks": int(lags_ms.size),
+        "bare_pacer_lag_ms": {"p50": float(np.percentile(bare_lags_ms, 50)), "p99": float(np.percentile(bare_lags_ms, 99)),
+                              "max": float(bare_lags_ms.max()),
+                              "blocks_over_10ms": int((bare_lags_ms > LAG_LIMIT_MS).sum())},
         "lag_spikes": spikes[:20],
         "steal_ms_per_100ms": dict(zip(("p50", "p90", "max"), np.percentile(steal.windows_ms(), [50, 90, 100]).round(1)
                                         .tolist())) if steal.windows_ms() else None,
@@ -230,6 +251,9 @@ def main(argv=None) -> None:
     steal = "n/a" if report["steal_fraction"] is None else f"{report['steal_fraction']:.1%}"
     print(f"  over {LAG_LIMIT_MS:g} ms   {report['blocks_over_10ms']} of {report['blocks']} blocks; hypervisor steal "
           f"{steal} of the CPUs' time, per 100 ms {report['steal_ms_per_100ms']} ms")
+    bare = report["bare_pacer_lag_ms"]
+    print(f"  peer         a bare process sleeping to the same deadlines: p50 {bare['p50']:.2f}   p99 {bare['p99']:.2f}   "
+          f"max {bare['max']:.2f} ms, {bare['blocks_over_10ms']} blocks over {LAG_LIMIT_MS:g} ms")
     for spike in report["lag_spikes"]:
         print(f"    spike at {spike['t_s']:.2f} s: {spike['lag_ms']:.1f} ms, steal in the 100 ms before it "
               f"{spike['steal_ms_in_last_100ms']} ms")

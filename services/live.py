@@ -18,9 +18,11 @@ leaves the mill rolling, changes nothing and is published on ``events`` with its
 from __future__ import annotations
 
 import concurrent.futures as cf
+import gc
 import logging
 import multiprocessing
 import queue
+import sys
 import threading
 import time
 from dataclasses import dataclass, field, replace
@@ -179,6 +181,16 @@ def telemetry_messages(samples: MillSamples, controllers: Sequence[str], tkeys: 
             yield Message(key, "stand_telemetry", ni, {
                 "t": ti, "speed_m_s": speed[i][j], "speed_ref_m_s": speed_ref[i][j],
                 "exit_thickness_mm": exit_mm[i][j], "forward_slip": forward_slip[i][j], "seq": n})
+
+
+def tune_for_real_time() -> None:
+    """Process settings the pacing thread needs, once the service has started: the GIL back within a
+    millisecond of its due time, and no full garbage collection walking the start-up heap (numba, scipy
+    and cvxpy leave about a million objects; collecting them stalled every thread for 85-95 ms about
+    every 35 s)."""
+    sys.setswitchinterval(0.001)
+    gc.collect()
+    gc.freeze()
 
 
 def stand_numbers(p: MillParams) -> tuple[int, ...]:

@@ -11,7 +11,6 @@ import logging
 import os
 import re
 import socket
-import sys
 import threading
 from dataclasses import dataclass
 from datetime import datetime, timezone
@@ -229,6 +228,7 @@ def serve(args) -> None:
     import uvicorn
 
     from services.api.app import create_app
+    from services.live import tune_for_real_time
 
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     settings = settings_from_args(args)
@@ -239,8 +239,7 @@ def serve(args) -> None:
     runtime = Runtime(settings)
     try:
         runtime.start()
-        # the pacing thread must get the GIL back within a millisecond of its due time
-        sys.setswitchinterval(0.001)
+        tune_for_real_time()
         _log.info("millsim: REST on http://%s:%d (docs at /docs), zenoh %s %s, mill '%s'", settings.host,
                   sock.getsockname()[1], settings.zenoh_resolved_mode,
                   settings.zenoh_resolved_listen or settings.zenoh_connect, settings.mill)
