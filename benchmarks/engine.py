@@ -9,6 +9,8 @@ Measures, in one run of this script:
 * ``rtf_batch``: the aggregate real-time factor (member-seconds per wall second) of
   ``BatchSimulation`` with N = 1, 10, 100 members (seeds 1..N, so different disturbances), over a
   shorter horizon (``--batch-seconds``);
+* ``rtf_batch_100_record_every_1000``: the batch of 100 again, recording one period in a thousand, so
+  that the cost of the records (memory-bound at N = 100) shows beside the engine's own;
 * ``speedup_vs_solve_ivp``: ``rtf_single`` over the real-time factor of
   ``millsim.sim.reference.integrate_reference`` (DOP853, rtol 1e-10, on ``millsim.physics.mill.rhs``,
   the engine's own controllers), timed over ``--peer-seconds`` of the disturbed run (from t = 1 s) and
@@ -47,6 +49,7 @@ from millsim.sim.reference import integrate_reference  # noqa: E402
 SCENARIO = ROOT / "schedules" / "scenarios" / "plantwide-paper.yaml"
 SINGLE_SECONDS = 60.0
 BATCH_SIZES = (1, 10, 100)
+SPARSE_RECORDING = 1000  # periods per record in the recording-cost peer
 
 
 def machine() -> dict:
@@ -110,8 +113,10 @@ def time_single(scenario, p, controllers, dist, repeats: int) -> Clocks:
     return best(runs)
 
 
-def time_batch(scenario, p, controllers, n_members: int, seconds: float, repeats: int) -> Clocks:
-    """Best times of ``BatchSimulation.advance_with`` over ``seconds``, tables sampled outside the clock."""
+def time_batch(scenario, p, controllers, n_members: int, seconds: float, repeats: int,
+               record_every: int | None = None) -> Clocks:
+    """Best times of ``BatchSimulation.advance_with`` over ``seconds``, tables sampled outside the clock;
+    ``record_every`` overrides the scenario's."""
     op = trim_mill(p)
     tables = [DisturbanceTable(scenario, p, op, seed) for seed in range(1, n_members + 1)]
     n_total = int(round(seconds / scenario.control_period_s))
@@ -121,7 +126,7 @@ def time_batch(scenario, p, controllers, n_members: int, seconds: float, repeats
     for _ in range(repeats):
         batch = BatchSimulation([BatchMember(p, controllers, t, scenario.speed_cascade) for t in tables],
                                 period_s=scenario.control_period_s, substeps=scenario.substeps,
-                                record_every=scenario.record_every)
+                                record_every=record_every or scenario.record_every)
         runs.append(Clocks())
         for dist in blocks:
             with runs[-1]:
@@ -164,6 +169,7 @@ def main() -> None:
 
     single = time_single(scenario, p, controllers, dist, args.repeats)
     batches = {str(n): time_batch(scenario, p, controllers, n, args.batch_seconds, args.repeats) for n in BATCH_SIZES}
+    sparse = time_batch(scenario, p, controllers, BATCH_SIZES[-1], args.batch_seconds, args.repeats, SPARSE_RECORDING)
     peer = time_solve_ivp(scenario, p, controllers, dist, args.peer_seconds)
     rtf_single = SINGLE_SECONDS / single.wall
     rtf_batch = {n: int(n) * args.batch_seconds / c.wall for n, c in batches.items()}
@@ -176,6 +182,8 @@ def main() -> None:
         "machine": machine(),
         "rtf_solve_ivp": round(rtf_peer, 3),
         "us_per_member_period": {n: round(1e3 / v, 3) for n, v in rtf_batch.items()},
+        # the same batch of 100 recording one period in SPARSE_RECORDING: what the records cost
+        f"rtf_batch_100_record_every_{SPARSE_RECORDING}": round(BATCH_SIZES[-1] * args.batch_seconds / sparse.wall, 1),
         "by_cpu_time": {"rtf_single": round(SINGLE_SECONDS / single.cpu, 1),
                         "rtf_batch": {n: round(int(n) * args.batch_seconds / c.cpu, 1) for n, c in batches.items()},
                         "rtf_solve_ivp": round(args.peer_seconds / peer.cpu, 3)},
@@ -191,6 +199,9 @@ def main() -> None:
     print(f"one 60 s plant-wide run: {rtf_single:,.0f}x real time ({single.wall / n_single * 1e6:.2f} us per period)")
     for n, v in rtf_batch.items():
         print(f"batch of {n:>3}: {v:,.0f}x real time in aggregate ({1e3 / v:.3f} us per member-period)")
+    sparse_rtf = result[f"rtf_batch_100_record_every_{SPARSE_RECORDING}"]
+    print(f"batch of 100 recording every {SPARSE_RECORDING}th period: {sparse_rtf:,.0f}x "
+          f"({1e3 / sparse_rtf:.3f} us per member-period; the difference is what recording costs)")
     print(f"solve_ivp peer: {rtf_peer:.3f}x real time ({args.peer_seconds:g} s from t = 1 s, scaled); "
           f"engine speed-up {rtf_single / rtf_peer:,.0f}x")
     print(f"outside the clock: disturbance table {table_us:.2f} us per period, compile/load {warmup_s:.1f} s")
