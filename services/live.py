@@ -301,6 +301,8 @@ class LiveConfig:
     record_every: int = 10  # control periods per telemetry sample
     archive_dir: Optional[Path] = None  # None: no live archive
     archive_every: int = 1  # telemetry samples per archived sample
+    archive_segment_s: float = 900.0  # simulated seconds per live archive file: a coil may roll for weeks
+    archive_keep_bytes: int = 10 * 2**30  # the live archives' total; the oldest files go first
     outbox_size: int = OUTBOX_SIZE
     lag_window: int = LAG_WINDOW  # blocks kept for the lag percentiles
 
@@ -707,7 +709,7 @@ class LiveMill:
 
     def _send_block(self, item: _BlockItem) -> None:
         coil = item.coil
-        archive = self._archive_for(coil)
+        archive = self._archive_for(coil, t_s=item.block.k[0] * self.config.period_s)
         _skip_dropped(coil, item.block.k, self.config.record_every)
         samples = MillSamples.from_block(item.block, layout_of(item.params), item.params, self.config.period_s)
         # the archive keeps every archive_every-th telemetry sample (k is a multiple of record_every)
@@ -739,23 +741,31 @@ class LiveMill:
                                  {"t_s": repr(item.t_s), "looper": str(item.fields["looper"]),
                                   "summary": _json(item.fields.get("summary"))})
 
-    def _archive_for(self, coil: _Coil, open_new: bool = True):
-        """The archive of ``coil``; opening it closes the previous coil's (in a closer thread)."""
+    def _archive_for(self, coil: _Coil, open_new: bool = True, t_s: Optional[float] = None):
+        """The archive of ``coil`` for samples from simulated time ``t_s`` on; opening one (a new coil, or the
+        next segment of this one once ``archive_segment_s`` have passed) closes the previous file in a closer
+        thread and prunes the oldest live archives beyond ``archive_keep_bytes``."""
         if self.config.archive_dir is None:
             return None
         if coil is self._archive_coil:
-            return self._archive
-        if not open_new:
+            if t_s is None or t_s - self._archive_info["segment_start_s"] < self.config.archive_segment_s:
+                return self._archive
+            part = self._archive_info["part"] + 1
+        elif not open_new:
             return None
+        else:
+            part = 1
         self._close_archive(wait=False)
         self._archive_coil = coil
         try:
-            self._archive = open_coil_archive(self.config, coil.number, coil.design, coil.started_utc)
+            self._archive = open_coil_archive(self.config, coil.number, coil.design, coil.started_utc, part)
+            prune_archives(self._archive.path.parent, self.config.archive_keep_bytes, keep=self._archive.path)
         except (OSError, MillsimError) as exc:
             self._archive = None
             self.last_error = f"live archive: {exc}"
             _log.error("cannot open the live archive of coil %d: %s", coil.number, exc)
-        self._archive_info = {"path": str(self._archive.path) if self._archive else None, "coil": coil.number}
+        self._archive_info = {"path": str(self._archive.path) if self._archive else None, "coil": coil.number,
+                              "part": part, "segment_start_s": 0.0 if t_s is None else t_s}
         return self._archive
 
     def _close_archive(self, wait: bool) -> None:
@@ -843,17 +853,19 @@ def _rolling_state(snap: _Snapshot) -> dict:
             "loopers": loopers, "stands": stands}
 
 
-def open_coil_archive(config: LiveConfig, number: int, design: CoilDesign, started_utc: str):
-    """The MCAP file of one live coil, its metadata and the schedule attached."""
+def open_coil_archive(config: LiveConfig, number: int, design: CoilDesign, started_utc: str, part: int = 1):
+    """The MCAP file of one live coil (``part`` > 1: its next segment), its metadata and the schedule
+    attached."""
     from services.archive import ArchiveWriter
 
     plan = design.plan
     directory = config.archive_dir / "live"
     directory.mkdir(parents=True, exist_ok=True)
     stamp = started_utc.replace(":", "").replace("-", "")
-    path = directory / f"{config.mill}-{stamp}-coil{number:04d}.mcap"
+    suffix = f"-part{part:03d}" if part > 1 else ""
+    path = directory / f"{config.mill}-{stamp}-coil{number:04d}{suffix}.mcap"
     metadata = {
-        "kind": "live-coil", "mill": config.mill, "coil": str(number), "started_utc": started_utc,
+        "kind": "live-coil", "mill": config.mill, "coil": str(number), "part": str(part), "started_utc": started_utc,
         "schedule": plan.schedule.name, "schedule_id": plan.schedule_id, "schedule_hash": schedule_hash(plan.schedule),
         "scenario": "live", "seed": "none",
         "telemetry_rate_hz": repr(config.telemetry_rate_hz),
@@ -863,6 +875,25 @@ def open_coil_archive(config: LiveConfig, number: int, design: CoilDesign, start
     }
     return ArchiveWriter(path, metadata=metadata, attachments={"schedule.yaml": schedule_yaml(plan.document)},
                          block_when_full=False)
+
+
+def prune_archives(directory: Path, keep_bytes: int, keep: Path) -> list[Path]:
+    """Delete the oldest ``*.mcap`` of ``directory`` until the rest fit in ``keep_bytes``; ``keep`` (the file
+    being written) always stays. Returns what was deleted."""
+    files = sorted((p for p in directory.glob("*.mcap") if p != keep), key=lambda p: p.stat().st_mtime)
+    total = sum(p.stat().st_size for p in files) + (keep.stat().st_size if keep.exists() else 0)
+    deleted = []
+    for path in files:
+        if total <= keep_bytes:
+            break
+        size = path.stat().st_size
+        path.unlink(missing_ok=True)
+        total -= size
+        deleted.append(path)
+    if deleted:
+        _log.info("live archives over %d bytes: deleted the oldest %d (%s ...)", keep_bytes, len(deleted),
+                  deleted[0].name)
+    return deleted
 
 
 def schedule_yaml(document: dict) -> bytes:

@@ -201,7 +201,8 @@ def live_config(s: Settings):
     archive_every = max(1, round(s.telemetry_rate_hz / s.live_archive_rate_hz))
     return LiveConfig(mill=s.mill, period_s=LIVE_CONTROL_PERIOD_S, block_periods=s.block_periods,
                       record_every=s.record_every, archive_dir=s.archive_dir if s.live_archive else None,
-                      archive_every=archive_every)
+                      archive_every=archive_every, archive_segment_s=s.live_archive_segment_s,
+                      archive_keep_bytes=int(s.live_archive_keep_mb * 2**20))
 
 
 def bind_socket(host: str, port: int) -> socket.socket:

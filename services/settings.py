@@ -65,6 +65,8 @@ class Settings(BaseSettings):
     archive_dir: Path = Path("runs")
     live_archive: bool = True
     live_archive_rate_hz: float = Field(100.0, gt=0, le=1000)
+    live_archive_segment_s: float = Field(900.0, ge=1.0)  # one live archive file per this much rolling
+    live_archive_keep_mb: float = Field(10240.0, gt=0)  # the oldest live archives go beyond this total
     telemetry_rate_hz: float = Field(100.0, gt=0, le=1000)
     telemetry_queue_size: int = Field(20000, ge=100)
     block_s: float = Field(0.005, ge=LIVE_CONTROL_PERIOD_S, le=0.1)

@@ -2,6 +2,7 @@
 controller switches and coil changes, and the coil archives read back with the mcap reader."""
 import concurrent.futures as cf
 import json
+import os
 import random
 import time
 
@@ -13,7 +14,7 @@ from mcap.reader import make_reader
 from services.archive import archive_info, iter_messages
 from services.bus import keys
 from services.bus.zenoh_bus import ZenohBus, build_config
-from services.live import CoilPlan, LiveConfig, LiveMill, design_coil
+from services.live import CoilPlan, LiveConfig, LiveMill, design_coil, prune_archives
 from services.server import ScheduleStore
 from services.settings import SCHEDULES_DIR
 
@@ -242,3 +243,41 @@ def test_a_stalled_subscriber_never_stalls_the_mill(zenoh_endpoint, wait_for):
         session.close()
         bus.close()
         designer.shutdown()
+
+
+def test_a_long_coil_is_archived_in_segments_with_no_sample_lost_between_them(zenoh_endpoint, tmp_path, wait_for):
+    """A coil may roll for weeks: its archive is cut every archive_segment_s of rolling, each part a complete file."""
+    stored = ScheduleStore(None).add_file(SCHEDULES_DIR / "paper-table2.yaml")
+    design = design_coil(CoilPlan(stored.schedule, stored.id, stored.document, "ismc-hinf"))
+    bus = ZenohBus.open("segments", listen=[zenoh_endpoint])
+    designer = cf.ThreadPoolExecutor(1)
+    mill = LiveMill(LiveConfig(mill="segments", record_every=10, archive_dir=tmp_path, archive_segment_s=0.5), bus,
+                    designer)
+    try:
+        mill.start()
+        mill.install_coil(design)
+        wait_for(lambda: mill.state()["archive"] and mill.state()["archive"]["part"] >= 4, timeout_s=20,
+                 what="the fourth segment")
+    finally:
+        mill.close()
+        bus.close()
+        designer.shutdown()
+    infos = sorted((archive_info(p) for p in (tmp_path / "live").glob("*.mcap")),
+                   key=lambda info: int(info.metadata["millsim"]["part"]))
+    parts = [info.path for info in infos]
+    assert [p.name.endswith(f"-part{k:03d}.mcap") for k, p in enumerate(parts[1:], 2)] == [True] * (len(parts) - 1)
+    assert all(info.complete for info in infos) and len(parts) >= 4
+    times = [m.log_time_ns for p in parts for m in iter_messages(p, [keys.looper_telemetry(4, "segments")])]
+    assert times == sorted(times) and set(map(int, (a - b for a, b in zip(times[1:], times[:-1])))) == {10_000_000}
+    assert infos[0].path.name.endswith("-coil0001.mcap") and infos[1].metadata["millsim"]["coil"] == "1"
+
+
+def test_pruning_deletes_the_oldest_archives_and_never_the_open_one(tmp_path):
+    files = []
+    for k in range(5):
+        path = tmp_path / f"coil{k}.mcap"
+        path.write_bytes(b"x" * 1000)
+        os.utime(path, (1000 + k, 1000 + k))
+        files.append(path)
+    deleted = prune_archives(tmp_path, keep_bytes=2500, keep=files[0])  # the oldest is the one being written
+    assert deleted == files[1:4] and sorted(tmp_path.glob("*.mcap")) == [files[0], files[4]]
