@@ -173,10 +173,10 @@ def run(args) -> dict:
         subscriber.start()
         if not ready.wait(60):
             raise SystemExit("benchmark: the subscriber process did not start")
+        tune_for_real_time()  # as `millsim serve` does before its mill starts
         mill.start()
         mill.install_coil(design)
         time.sleep(1.0)  # the first coil is swapped in and the subscription has matched
-        tune_for_real_time()  # as `millsim serve` does once it has started
         before, lag_before = bus.stats(), mill.lag.count
         with StealSampler() as steal:
             steal_before = steal.read()

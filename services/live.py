@@ -18,6 +18,7 @@ leaves the mill rolling, changes nothing and is published on ``events`` with its
 from __future__ import annotations
 
 import concurrent.futures as cf
+import functools
 import gc
 import logging
 import multiprocessing
@@ -184,10 +185,10 @@ def telemetry_messages(samples: MillSamples, controllers: Sequence[str], tkeys: 
 
 
 def tune_for_real_time() -> None:
-    """Process settings the pacing thread needs, once the service has started: the GIL back within a
-    millisecond of its due time, and no full garbage collection walking the start-up heap (numba, scipy
-    and cvxpy leave about a million objects; collecting them stalled every thread for 85-95 ms about
-    every 35 s)."""
+    """Process settings the pacing thread needs, called once the heavy imports are done and before the
+    mill rolls (this collection itself takes 0.1-0.2 s): the GIL back within a millisecond of its due
+    time, and no full garbage collection walking the start-up heap later (numba, scipy and cvxpy leave
+    about a million objects; collecting them stalled every thread for 85-95 ms about every 35 s)."""
     sys.setswitchinterval(0.001)
     gc.collect()
     gc.freeze()
@@ -198,8 +199,9 @@ def stand_numbers(p: MillParams) -> tuple[int, ...]:
     return tuple(range(p.first_looper, p.first_looper + p.n_stands))
 
 
+@functools.cache  # 10 ms of importlib.metadata, on the telemetry thread at every archive segment otherwise
 def package_versions() -> dict[str, str]:
-    """Versions of the packages a run's numbers depend on, for archive metadata."""
+    """Versions of the packages a run's numbers depend on, for archive metadata (do not modify it)."""
     import platform
     from importlib import metadata
 

@@ -149,7 +149,7 @@ class Runtime:
         """Open in dependency order; a refusal (schedule, port, config) is one MillsimError line."""
         from services.bus.zenoh_bus import ZenohBus
         from services.jobs import RunQueue
-        from services.live import CoilPlan, DesignPool, LiveMill, design_coil
+        from services.live import CoilPlan, DesignPool, LiveMill, design_coil, tune_for_real_time
 
         s = self.settings
         try:
@@ -168,10 +168,12 @@ class Runtime:
             raise SettingsError(f"zenoh: {exc}") from None
         self.designer = DesignPool()
         self.mill = LiveMill(live_config(s), self.bus, self.designer)
+        design = design_coil(plan)  # imports the synthesis stack: the heap is complete before it is frozen
+        tune_for_real_time()  # before the mill rolls: the collection walks a million objects
         self.mill.start()
         # on a fresh checkout the first coil compiles the kernel into numba's cache, so the run workers
         # started after it load the kernel instead of compiling it once more each
-        self.mill.install_coil(design_coil(plan))
+        self.mill.install_coil(design)
         self.bus.on_setpoint(self.mill.on_bus_setpoint)
         self.bus.serve_state(self.mill.state)
         self.jobs = RunQueue(s.archive_dir, s.mill, s.workers, s.max_queued_runs)
@@ -229,7 +231,6 @@ def serve(args) -> None:
     import uvicorn
 
     from services.api.app import create_app
-    from services.live import tune_for_real_time
 
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     settings = settings_from_args(args)
@@ -240,7 +241,6 @@ def serve(args) -> None:
     runtime = Runtime(settings)
     try:
         runtime.start()
-        tune_for_real_time()
         _log.info("millsim: REST on http://%s:%d (docs at /docs), zenoh %s %s, mill '%s'", settings.host,
                   sock.getsockname()[1], settings.zenoh_resolved_mode,
                   settings.zenoh_resolved_listen or settings.zenoh_connect, settings.mill)
