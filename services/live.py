@@ -761,11 +761,15 @@ class LiveMill:
         self._archive_coil = coil
         try:
             self._archive = open_coil_archive(self.config, coil.number, coil.design, coil.started_utc, part)
-            prune_archives(self._archive.path.parent, self.config.archive_keep_bytes, keep=self._archive.path)
         except (OSError, MillsimError) as exc:
             self._archive = None
             self.last_error = f"live archive: {exc}"
             _log.error("cannot open the live archive of coil %d: %s", coil.number, exc)
+        else:
+            try:
+                prune_archives(self._archive.path.parent, self.config.archive_keep_bytes, keep=self._archive.path)
+            except OSError as exc:  # a file removed by hand meanwhile: try again at the next segment
+                _log.warning("pruning the live archives failed: %s", exc)
         self._archive_info = {"path": str(self._archive.path) if self._archive else None, "coil": coil.number,
                               "part": part, "segment_start_s": 0.0 if t_s is None else t_s}
         return self._archive
