@@ -344,17 +344,13 @@ class PreparedRun:
     schedule_document: dict
     schedule_id: str
     archive_rate_hz: float
-    coil_documents: dict = field(default_factory=dict)  # name -> schedule document, for coil-change events
+    coil_schedules: dict = field(default_factory=dict)  # name -> Schedule, for coil-change events
+    coil_documents: dict = field(default_factory=dict)  # the same by name, as documents
 
     def request(self) -> dict:
         return {"scenario": self.scenario.model_dump(mode="json"), "schedule_document": self.schedule_document,
                 "schedule_id": self.schedule_id, "archive_rate_hz": self.archive_rate_hz,
                 "coil_documents": self.coil_documents}
-
-    def coil_schedules(self) -> dict:
-        from millsim.schedule import parse_schedule
-
-        return {name: parse_schedule(doc) for name, doc in self.coil_documents.items()}
 
 
 def check_run(scenario, schedule, archive_rate_hz: float, max_run_sim_s: float, coil_schedules=None) -> None:
@@ -400,8 +396,9 @@ def prepare_run(scenario_doc, schedule_ref: Optional[str], resolve_schedule: Cal
         scenario = parse_scenario({**scenario.model_dump(mode="json"), **update})
     schedule, document, schedule_id = resolve_schedule(schedule_ref or scenario.schedule)
     coils = {name: resolve_schedule(name) for name in scenario.coil_change_schedules()}
-    check_run(scenario, schedule, archive_rate_hz, max_run_sim_s, {name: c[0] for name, c in coils.items()})
-    return PreparedRun(scenario, schedule, document, schedule_id, archive_rate_hz,
+    coil_schedules = {name: c[0] for name, c in coils.items()}
+    check_run(scenario, schedule, archive_rate_hz, max_run_sim_s, coil_schedules)
+    return PreparedRun(scenario, schedule, document, schedule_id, archive_rate_hz, coil_schedules,
                        {name: c[1] for name, c in coils.items()})
 
 
@@ -539,7 +536,7 @@ class RunQueue:
         self._cancel[slot] = 0
         spec = RunSpec(record.id, slot, prepared.scenario, prepared.schedule, prepared.schedule_document,
                        prepared.schedule_id, self.mill, str(self._archive_file(record.id)), prepared.archive_rate_hz,
-                       prepared.coil_schedules())
+                       prepared.coil_schedules)
         record.attempts += 1
         try:
             future = self._pool.submit(execute_run, spec)
@@ -657,9 +654,10 @@ class RunQueue:
                     continue
                 try:
                     req = record.request
+                    coils = req.get("coil_documents", {})
                     prepared = PreparedRun(parse_scenario(req["scenario"]), parse_schedule(req["schedule_document"]),
                                            req["schedule_document"], req["schedule_id"], req["archive_rate_hz"],
-                                           req.get("coil_documents", {}))
+                                           {name: parse_schedule(doc) for name, doc in coils.items()}, coils)
                 except (MillsimError, KeyError) as exc:
                     self._finish(record, RunOutcome("failed", f"cannot resume after restart: {exc}"))
                     continue

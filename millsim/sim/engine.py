@@ -72,8 +72,7 @@ class Bank:
             assert np.shares_memory(view, table)  # splitting an axis never copies
             return view
 
-        self.gain, self.a_nom = matrices(kernel.B_GAIN, (2, 7)), matrices(kernel.B_A_NOM, (7, 7))
-        self.b_nom, self.g_proj = matrices(kernel.B_B_NOM, (7, 2)), matrices(kernel.B_G_PROJ, (2, 7))
+        self.gain, self.g_proj = matrices(kernel.B_GAIN, (2, 7)), matrices(kernel.B_G_PROJ, (2, 7))
         self.ga, self.gb = matrices(kernel.B_GA, (2, 7)), matrices(kernel.B_GB, (2, 2))  # from set_controller
         self.sliding, self.rho, self.epsilon = (table[s, :m] for s in (kernel.B_SLIDING, kernel.B_RHO, kernel.B_EPSILON))
         self.theta_ref, self.sigma_ref = table[kernel.B_THETA_REF, :m], table[kernel.B_SIGMA_REF, :m]
@@ -86,7 +85,7 @@ class Bank:
     def set_controller(self, j: int, controller: LooperController) -> None:
         self.gain[j], self.sliding[j], self.rho[j], self.epsilon[j] = (controller.K, controller.sliding,
                                                                         controller.rho, controller.epsilon)
-        self.a_nom[j], self.b_nom[j], self.g_proj[j] = controller.A, controller.B, controller.G
+        self.g_proj[j] = controller.G
         self.ga[j], self.gb[j] = controller.G @ controller.A, controller.G @ controller.B
 
 

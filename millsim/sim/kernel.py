@@ -61,11 +61,11 @@ PLANT_ROWS = 16
 
 # --- controller table of a member: bank[slot, looper]; B_SPEED_FF has a column per stand, B_CASCADE
 # uses column 0 ----------------------------------------------------------------------------------------
-B_GAIN, B_A_NOM, B_B_NOM, B_G_PROJ = 0, 14, 63, 77  # K (2x7), A (7x7), B (7x2), G (2x7), row-major
-B_GA, B_GB = 91, 105  # G A (2x7) and G B (2x2): all the surface needs of the nominal model
+B_GAIN, B_G_PROJ = 0, 14  # K (2x7), G (2x7), row-major
+B_GA, B_GB = 28, 42  # G A (2x7) and G B (2x2): all the surface needs of the nominal model (A, B)
 (B_SLIDING, B_RHO, B_EPSILON, B_THETA_REF, B_SIGMA_REF, B_TORQUE_FF, B_SPEED_FF, B_SPEED_CORR_LIMIT,
- B_TORQUE_MIN, B_TORQUE_MAX, B_ANGLE_LOST, B_SIGMA_BIAS, B_CASCADE) = range(109, 122)
-BANK_SLOTS = 122
+ B_TORQUE_MIN, B_TORQUE_MAX, B_ANGLE_LOST, B_SIGMA_BIAS, B_CASCADE) = range(46, 59)
+BANK_SLOTS = 59
 
 # --- controller state of a member: cs[column, looper] -------------------------------------------------
 # CS_GR: G [x(t0) + int(A x + B u_nom)], so that s = G x - CS_GR (eq 25); CS_GAX: G A x at the last sample

@@ -72,8 +72,10 @@ class NumpyControllers:
     """The sampled looper controllers written plainly: u = u0 + u1, u0 = K x (eq 24), the ISMC term of
     eqs (25)-(26) with the full 7-state integral, clamps and the speed cascade."""
 
-    def __init__(self, bank, m):
-        self.b, self.m = bank, m
+    def __init__(self, bank, controllers):
+        self.b, self.m = bank, len(controllers)
+        m = self.m
+        self.a_nom, self.b_nom = [c.A for c in controllers], [c.B for c in controllers]
         self.q, self.p, self.theta_est = np.zeros(m), np.zeros(m), np.zeros(m)
         self.r, self.x_prev = np.zeros((m, 7)), np.zeros((m, 7))
         self.u_nom, self.started = np.zeros((m, 2)), np.zeros(m, dtype=bool)
@@ -93,7 +95,7 @@ class NumpyControllers:
                 if not self.started[j]:
                     self.r[j], self.started[j] = xj, True
                 else:
-                    self.r[j] += period * (b.a_nom[j] @ (0.5 * (self.x_prev[j] + xj)) + b.b_nom[j] @ self.u_nom[j])
+                    self.r[j] += period * (self.a_nom[j] @ (0.5 * (self.x_prev[j] + xj)) + self.b_nom[j] @ self.u_nom[j])
                 s[j] = b.g_proj[j] @ (xj - self.r[j])
                 u1[j] = -b.rho[j] * s[j] / (np.linalg.norm(s[j]) + b.epsilon[j])
             else:
@@ -119,7 +121,7 @@ def test_controllers_match_a_plain_numpy_implementation(medium_params):
     m = p.n_loopers
     sim.bank.torque_max[1] = sim.bank.torque_ff[1] + 50.0  # a clamp that bites
     sim.limit_speed_correction(p.looper_numbers[3], 0.002)
-    reference = NumpyControllers(sim.bank, m)
+    reference = NumpyControllers(sim.bank, sim.controllers)
     rng = np.random.default_rng(11)
     x = sim.op.x.copy()
     u, u0, u1, s = np.empty(2 * m + 1), np.empty((m, 2)), np.empty((m, 2)), np.empty((m, 2))
