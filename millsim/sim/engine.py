@@ -152,6 +152,15 @@ def record_buffer(lay, k: int, n_periods: int, record_every: int, arrays: Engine
     return np.empty((arrays.x.shape[0], n_rec, kernel.record_size(lay.n_stands) * arrays.width))
 
 
+def _held(values: np.ndarray, count: int) -> np.ndarray:
+    """A copy of ``values`` (1-D) seen as ``count`` identical read-only rows (stride 0, like
+    ``np.broadcast_to``, whose checks cost more than the rest of a Block)."""
+    row = np.array(values, dtype=float)
+    held = np.ndarray((count, row.size), buffer=row, strides=(0, row.itemsize))
+    held.flags.writeable = False
+    return held
+
+
 def member_block(rec: np.ndarray, arrays: EngineArrays, b: int, k0: int, done: int, record_every: int,
                  bank: Bank, tile_references: bool = True) -> Block:
     """The Block of member ``b`` (views of ``rec``) from records that started at period ``k0``, the member
@@ -165,10 +174,7 @@ def member_block(rec: np.ndarray, arrays: EngineArrays, b: int, k0: int, done: i
     x, u = own[:, :n_states], own[:, n_states:n_states + n_inputs]
     outputs = own[:, n_states + n_inputs:].reshape(count, 3, 2, m).transpose(0, 1, 3, 2)  # (count, part, m, 2)
     u0, u1, s = outputs[:, 0], outputs[:, 1], outputs[:, 2]
-    if tile_references:
-        tile = lambda a: np.tile(a, (count, 1))  # noqa: E731
-    else:
-        tile = lambda a: np.broadcast_to(a.copy(), (count, a.size))  # noqa: E731
+    tile = (lambda a: np.tile(a, (count, 1))) if tile_references else (lambda a: _held(a, count))
     return Block(ks, x, u, u0, u1, s, tile(bank.theta_ref), tile(bank.sigma_ref), tile(bank.speed_ff),
                  tile(bank.torque_ff))
 

@@ -23,6 +23,8 @@ every iteration); small numeric helpers are.
 it with exact rewrites for speed:
 
 * sin(theta +/- angle) is expanded with the strip angles' sines and cosines (no arctan);
+* sin and cos of the looper angle are computed once per step; the later stages turn them by the
+  stage's small angle increment (``_rotate``, angle addition);
 * the forward slip S_f = (R/h) gamma^2 = tan^2(phi), so 1 + S_f = 1 / cos^2(phi);
 * what depends only on the gauges and resistances (the tension-free neutral angle, sqrt(h/R),
   sections, gauge ratios) is recomputed when those disturbances change, not at every stage;
@@ -156,6 +158,24 @@ def _cos_neutral(phi):
     return c if z <= 0.6168502750680849 else math.nan  # (pi/4)^2
 
 
+_DELTA_MAX = 0.125  # rad, the largest angle increment _rotate takes within one step
+
+
+@nb.njit(inline="always", **JIT)
+def _rotate(s0, c0, delta):
+    """(sin, cos) of theta + delta from s0 = sin(theta) and c0 = cos(theta): angle addition, with Taylor
+    sums of sin(delta) and cos(delta) - 1 truncated below 3e-18 for |delta| <= _DELTA_MAX. An angle
+    that moves more than that within a step (over 100 rad/s at 1 ms) is no looper; NaN, so the run stops
+    as diverged."""
+    z = delta * delta
+    sin_d = delta * (1.0 + z * (-1.0 / 6.0 + z * (1.0 / 120.0 + z * (-1.0 / 5040.0 + z * (1.0 / 362880.0)))))
+    cos_d_1 = z * (-0.5 + z * (1.0 / 24.0 + z * (-1.0 / 720.0 + z * (1.0 / 40320.0 + z * (-1.0 / 3628800.0)))))
+    s = s0 + (s0 * cos_d_1 + c0 * sin_d)
+    c = c0 + (c0 * cos_d_1 - s0 * sin_d)
+    ok = abs(delta) <= _DELTA_MAX
+    return (s if ok else math.nan), (c if ok else math.nan)
+
+
 # --- layouts ----------------------------------------------------------------------------------------------
 
 @nb.njit(**JIT)
@@ -221,10 +241,13 @@ def _gauge_terms(plant, d, width, terms):
 def _gather_period(dist, k, b0, width, dc):
     """Period ``k``'s disturbances of members ``b0 ...`` from ``dist`` (n_periods, n_dist, N) into ``dc``: the
     public layout, ``width`` members side by side; spare members repeat the last one."""
-    last = dist.shape[2] - 1
+    real = min(width, dist.shape[2] - b0)
     for row in range(dist.shape[1]):
-        for b in range(width):
-            dc[row * width + b] = dist[k, row, min(b0 + b, last)]
+        source = dist[k, row]
+        for b in range(real):
+            dc[_u(row * width + b)] = source[_u(b0 + b)]
+        for b in range(real, width):
+            dc[_u(row * width + b)] = source[_u(b0 + real - 1)]
 
 
 @nb.njit(inline="always", **JIT)
@@ -235,9 +258,8 @@ def _update_gauge_terms(plant, d, width, terms):
     dh, dk = 3 * mw + nw, 3 * mw + 2 * nw
     changed = 0
     for q in range(nw):
-        # true for the NaN that marks terms never computed, too
-        changed |= terms[_at(T_SEEN_DH, q)] != d[dh + q]
-        changed |= terms[_at(T_SEEN_DK, q)] != d[dk + q]
+        # true for the NaN that marks terms never computed, too; as integers, which LLVM ORs a vector at a time
+        changed |= np.int64(terms[_at(T_SEEN_DH, q)] != d[_u(dh + q)]) | np.int64(terms[_at(T_SEEN_DK, q)] != d[_u(dk + q)])
     if changed:
         _gauge_terms(plant, d, width, terms)
 
@@ -246,13 +268,14 @@ def _update_gauge_terms(plant, d, width, terms):
 def _stage(xin, d, uw, terms, pl, n, width, scratch, x0, acc, xnext, c, first, last):
     """One evaluation k = dx/dt of a chunk of ``n`` stands at ``xin``, folded into the Runge-Kutta sums
     of ``_rk4_step``; ``d`` is the period's disturbances (``_gather_period``, with PAD spare entries at
-    the end), ``uw`` the actuator references. ``scratch`` is (2, 2 * ROW). Inlined, so the flags fold
-    away.
+    the end), ``uw`` the actuator references. ``scratch`` is (4, 2 * ROW); its last two rows keep the sine
+    and cosine of the angle at ``x0`` from the first stage. Inlined, so the flags fold away.
 
     Only the state entries are meaningful; the padded entries past them hold whatever they compute.
     """
     mw, nw = (n - 1) * width, n * width
     tension, slip1 = scratch[0], scratch[1]  # tension by interface: entry, loopers, exit
+    sin0, cos0 = scratch[2], scratch[3]  # of the angle at the start of the step, from the first stage
     for b in range(width):
         tension[b] = pl[_at(P_BOUNDARY_TENSION, b)]
         tension[nw + b] = pl[_at(P_BOUNDARY_TENSION, width + b)]
@@ -263,10 +286,16 @@ def _stage(xin, d, uw, terms, pl, n, width, scratch, x0, acc, xnext, c, first, l
         slip1[q] = 1.0 / (cos_phi * cos_phi)  # 1 + S_f
         _fold(X_SPEED, q, (uw[_at(U_SPEED, q)] + d[_u(3 * mw + q)] - xin[_at(X_SPEED, q)]) * pl[_at(P_INV_T_ASR, q)],
               x0, acc, xnext, c, first, last)
+    if first:
+        for q in range(_padded(mw)):
+            sin0[q], cos0[q] = _sincos(xin[_at(X_THETA, q)])
     for q in range(_padded(mw)):
         arm = pl[_at(P_ARM, q)]
         omega, sigma, torque = xin[_at(X_OMEGA, q)], xin[_at(X_SIGMA, q)], xin[_at(X_TORQUE, q)]
-        st, ct = _sincos(xin[_at(X_THETA, q)])
+        if first:
+            st, ct = sin0[q], cos0[q]
+        else:
+            st, ct = _rotate(sin0[q], cos0[q], xin[_at(X_THETA, q)] - x0[_at(X_THETA, q)])
         lift = arm * st + pl[_at(P_LIFT0, q)]
         x1 = pl[_at(P_UP_DIST, q)] + arm * ct
         x2 = pl[_at(P_DOWN_DIST, q)] - arm * ct
@@ -445,7 +474,7 @@ def _working_state(x, n, width):
 @nb.njit(**JIT)
 def _derivative(xw, d, uw, terms, pl, n, width, out):
     """dx/dt of a chunk in working rows: a stage with x0 = 0 and c = 1 (exact: 0 + 1 k = k)."""
-    _stage(xw, d, uw, terms, pl, n, width, np.empty((2, 2 * ROW)), np.zeros_like(xw), np.zeros_like(xw), out, 1.0,
+    _stage(xw, d, uw, terms, pl, n, width, np.empty((4, 2 * ROW)), np.zeros_like(xw), np.zeros_like(xw), out, 1.0,
            True, False)
 
 
@@ -627,7 +656,7 @@ def advance(x, cs, bank, plant, dist, period, substeps, k_offset, record_every, 
     n_work = X_ROWS * ROW
     xw, hold_x = np.zeros((n_chunks, n_work)), np.zeros((n_chunks, n_work))
     terms, hold_cs = np.full((n_chunks, T_ROWS * ROW), np.nan), cs.copy()
-    scratch = (np.zeros(U_ROWS * ROW), np.zeros(n_work), np.zeros(n_work), np.zeros(n_work), np.zeros((2, 2 * ROW)),
+    scratch = (np.zeros(U_ROWS * ROW), np.zeros(n_work), np.zeros(n_work), np.zeros(n_work), np.zeros((4, 2 * ROW)),
                np.zeros(dist.shape[1] * width + PAD))  # the padded loops read up to PAD past the end
     running = np.zeros(n_chunks, dtype=np.bool_)
     done[:] = 0

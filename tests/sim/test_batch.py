@@ -70,6 +70,18 @@ def test_batch_members_match_their_runs_alone(plantwide):
     assert np.ptp([blk.x[-1, 12] for blk in second]) > 0.01 * MPA
 
 
+def test_members_of_several_chunks_and_a_spare_lane_match_their_runs_alone(plantwide):
+    scenario, p, designs = plantwide
+    op = trim_mill(p)
+    members = [BatchMember(p, designs["ismc-hinf" if seed % 2 else "hinf"], DisturbanceTable(scenario, p, op, seed))
+               for seed in range(1, 14)]
+    batch = BatchSimulation(members)
+    assert batch.arrays.x.shape[0] * batch.arrays.width > len(members)  # two chunks, one spare lane
+    blocks = batch.advance(1200)
+    for b, member in enumerate(members):
+        _assert_same_block(blocks[b], _alone(member, 1).advance(member.disturbances.block(0, 1200)))
+
+
 def test_a_diverging_member_stops_alone(plantwide):
     scenario, p, designs = plantwide
     members = _members(scenario, p, designs)[:3]

@@ -68,6 +68,14 @@ def test_neutral_angle_cosine_is_exact_inside_pi_over_4_and_nan_beyond():
     assert all(np.isnan(kernel._cos_neutral(v)) for v in (0.79, -0.79, 3.0, np.nan))
 
 
+def test_rotated_sine_and_cosine_are_exact_for_a_looper_step_and_nan_beyond():
+    theta = np.linspace(-1.5, 1.5, 301)[:, None]
+    delta = np.concatenate((np.linspace(-kernel._DELTA_MAX, kernel._DELTA_MAX, 201), [1e-9, -1e-12]))[None, :]
+    s, c = np.vectorize(lambda t, dt: kernel._rotate(np.sin(t), np.cos(t), dt))(theta, delta)
+    assert np.max(np.abs(s - np.sin(theta + delta))) <= 4e-16 and np.max(np.abs(c - np.cos(theta + delta))) <= 4e-16
+    assert all(np.isnan(kernel._rotate(0.5, 0.8, v)).all() for v in (0.13, -0.2, np.nan))
+
+
 class NumpyControllers:
     """The sampled looper controllers written plainly: u = u0 + u1, u0 = K x (eq 24), the ISMC term of
     eqs (25)-(26) with the full 7-state integral, clamps and the speed cascade."""
