@@ -19,7 +19,9 @@ Measures, in one run of this script:
 Only the engine is timed: disturbance tables are sampled beforehand (their cost is printed apart) and
 the kernel is compiled (or loaded from numba's cache) before the clocks start. The process is pinned
 to one CPU; each figure is the best of ``--repeats`` by wall time (``by_cpu_time`` repeats them by
-the process's CPU time, for a shared box). ``--json`` prints one line.
+the process's CPU time, for a shared box). The repeats go round-robin over all the figures, solve_ivp
+included, so that the ratios compare runs from the same spells of a machine whose speed drifts (a VM's
+did by 1.7x over minutes). ``--json`` prints one line.
 
     .venv/bin/python benchmarks/engine.py [--json]
 """
@@ -29,6 +31,7 @@ import os
 import platform
 import sys
 import time
+from functools import partial
 from pathlib import Path
 
 import numba
@@ -100,39 +103,38 @@ def best(runs: list[Clocks]) -> Clocks:
     return out
 
 
-def time_single(scenario, p, controllers, dist, repeats: int) -> Clocks:
-    """Best times of one run through ``dist`` in the runner's blocks."""
-    runs = []
-    for _ in range(repeats):
-        sim = make_sim(scenario, p, controllers)
-        runs.append(Clocks())
-        with runs[-1]:
-            for k0 in range(0, dist.shape[0], BLOCK_PERIODS):
-                sim.advance(dist[k0:k0 + BLOCK_PERIODS])
-        assert sim.status == 0 and sim.k == dist.shape[0], "the benchmark run must not diverge"
-    return best(runs)
+def time_single(scenario, p, controllers, dist) -> Clocks:
+    """Times of one run through ``dist`` in the runner's blocks."""
+    sim = make_sim(scenario, p, controllers)
+    clocks = Clocks()
+    with clocks:
+        for k0 in range(0, dist.shape[0], BLOCK_PERIODS):
+            sim.advance(dist[k0:k0 + BLOCK_PERIODS])
+    assert sim.status == 0 and sim.k == dist.shape[0], "the benchmark run must not diverge"
+    return clocks
 
 
-def time_batch(scenario, p, controllers, n_members: int, seconds: float, repeats: int,
-               record_every: int | None = None) -> Clocks:
-    """Best times of ``BatchSimulation.advance_with`` over ``seconds``, tables sampled outside the clock;
-    ``record_every`` overrides the scenario's."""
+def batch_inputs(scenario, p, n_members: int, seconds: float) -> tuple[list, list[np.ndarray]]:
+    """Disturbance tables of seeds 1..n_members and their blocks over ``seconds`` (sampled once, unclocked)."""
     op = trim_mill(p)
     tables = [DisturbanceTable(scenario, p, op, seed) for seed in range(1, n_members + 1)]
     n_total = int(round(seconds / scenario.control_period_s))
     blocks = [np.stack([t.block(k0, min(k0 + BLOCK_PERIODS, n_total)) for t in tables], axis=-1)
               for k0 in range(0, n_total, BLOCK_PERIODS)]
-    runs = []
-    for _ in range(repeats):
-        batch = BatchSimulation([BatchMember(p, controllers, t, scenario.speed_cascade) for t in tables],
-                                period_s=scenario.control_period_s, substeps=scenario.substeps,
-                                record_every=record_every or scenario.record_every)
-        runs.append(Clocks())
-        for dist in blocks:
-            with runs[-1]:
-                batch.advance_with(dist)
-        assert batch.running.all(), "the benchmark batch must not diverge"
-    return best(runs)
+    return tables, blocks
+
+
+def time_batch(scenario, p, controllers, tables, blocks, record_every: int | None = None) -> Clocks:
+    """Times of ``BatchSimulation.advance_with`` through ``blocks``; ``record_every`` overrides the scenario's."""
+    batch = BatchSimulation([BatchMember(p, controllers, t, scenario.speed_cascade) for t in tables],
+                            period_s=scenario.control_period_s, substeps=scenario.substeps,
+                            record_every=record_every or scenario.record_every)
+    clocks = Clocks()
+    for dist in blocks:
+        with clocks:
+            batch.advance_with(dist)
+    assert batch.running.all(), "the benchmark batch must not diverge"
+    return clocks
 
 
 def time_solve_ivp(scenario, p, controllers, dist, seconds: float) -> Clocks:
@@ -167,10 +169,18 @@ def main() -> None:
     BatchSimulation([BatchMember(p, controllers, DisturbanceTable(scenario, p, trim_mill(p), 1))] * 2).advance(10)
     warmup_s = time.perf_counter() - start
 
-    single = time_single(scenario, p, controllers, dist, args.repeats)
-    batches = {str(n): time_batch(scenario, p, controllers, n, args.batch_seconds, args.repeats) for n in BATCH_SIZES}
-    sparse = time_batch(scenario, p, controllers, BATCH_SIZES[-1], args.batch_seconds, args.repeats, SPARSE_RECORDING)
-    peer = time_solve_ivp(scenario, p, controllers, dist, args.peer_seconds)
+    inputs = {n: batch_inputs(scenario, p, n, args.batch_seconds) for n in BATCH_SIZES}
+    cases = {"single": lambda: time_single(scenario, p, controllers, dist),
+             **{str(n): partial(time_batch, scenario, p, controllers, *inputs[n]) for n in BATCH_SIZES},
+             "sparse": partial(time_batch, scenario, p, controllers, *inputs[BATCH_SIZES[-1]], SPARSE_RECORDING),
+             "peer": lambda: time_solve_ivp(scenario, p, controllers, dist, args.peer_seconds)}
+    runs = {name: [] for name in cases}
+    for _ in range(args.repeats):  # round-robin: every figure samples the same spells of a machine whose speed drifts
+        for name, case in cases.items():
+            runs[name].append(case())
+    timed = {name: best(r) for name, r in runs.items()}
+    single, sparse, peer = timed["single"], timed["sparse"], timed["peer"]
+    batches = {str(n): timed[str(n)] for n in BATCH_SIZES}
     rtf_single = SINGLE_SECONDS / single.wall
     rtf_batch = {n: int(n) * args.batch_seconds / c.wall for n, c in batches.items()}
     rtf_peer = args.peer_seconds / peer.wall
@@ -188,7 +198,7 @@ def main() -> None:
                         "rtf_batch": {n: round(int(n) * args.batch_seconds / c.cpu, 1) for n, c in batches.items()},
                         "rtf_solve_ivp": round(args.peer_seconds / peer.cpu, 3)},
         "settings": {"single_s": SINGLE_SECONDS, "batch_s": args.batch_seconds,
-                     "solve_ivp_s": f"{args.peer_seconds:g} from t = 1 s, scaled", "repeats": args.repeats,
+                     "solve_ivp_s": f"{args.peer_seconds:g} from t = 1 s, scaled", "repeats": f"{args.repeats}, round-robin",
                      "record_every": scenario.record_every, "one_cpu": hasattr(os, "sched_setaffinity")},
         "outside_the_clock": {"disturbance_table_us_per_period": round(table_us, 2), "compile_or_load_s": round(warmup_s, 1)},
     }
