@@ -16,7 +16,8 @@ from millsim.control.base import LooperController
 from millsim.errors import ScenarioError
 from millsim.params import MillParams
 from millsim.sim import kernel
-from millsim.sim.engine import Block, EngineArrays, Simulation, member_block, record_buffer
+from millsim.sim.engine import (Block, EngineArrays, Simulation, lane_records, member_block, record_buffer,
+                                recorded_periods)
 
 
 class DisturbanceSource(Protocol):
@@ -91,7 +92,7 @@ class BatchSimulation:
         """Advance every running member through ``dist`` (n_periods, n_disturbances, n_members), SI.
 
         The blocks' state and controller records are views of one buffer shared by the members; their
-        references (``theta_ref`` ...) are read-only broadcasts of the values during the block.
+        references (``theta_ref`` ...) are read-only rows of one copy of the values during the block.
         """
         n_periods = dist.shape[0]
         if dist.shape[1:] != (self.layout.n_disturbances, self.n_members):
@@ -102,10 +103,13 @@ class BatchSimulation:
         done = np.zeros(self.n_members, dtype=np.int64)
         kernel.advance(*self.arrays.kernel_arrays(), self.plant, np.ascontiguousarray(dist, dtype=float), self.period_s,
                        self.substeps, self.k, self.record_every, rec, status, done)
-        blocks = []
+        blocks, views = [], {}  # views: a chunk's lane_records, by (chunk, records), shared by its members
         for b, sim in enumerate(self.members):
-            blocks.append(member_block(rec, self.arrays, b, sim.k, int(done[b]), self.record_every, sim.bank,
-                                       tile_references=False))
+            ks = recorded_periods(sim.k, int(done[b]), self.record_every)
+            c, lane = divmod(b, self.arrays.width)
+            if (c, ks.size) not in views:
+                views[c, ks.size] = lane_records(rec, self.arrays, c, ks.size)
+            blocks.append(member_block(views[c, ks.size], lane, ks, sim.bank, tile_references=False))
             sim.k += int(done[b])
             sim.status = int(status[b])
         self.k += n_periods

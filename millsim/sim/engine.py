@@ -161,22 +161,33 @@ def _held(values: np.ndarray, count: int) -> np.ndarray:
     return held
 
 
-def member_block(rec: np.ndarray, arrays: EngineArrays, b: int, k0: int, done: int, record_every: int,
-                 bank: Bank, tile_references: bool = True) -> Block:
-    """The Block of member ``b`` (views of ``rec``) from records that started at period ``k0``, the member
-    having run ``done`` periods. The references are tiled, or read-only broadcast views."""
-    ks = np.arange(k0 + (-k0) % record_every, k0 + done, record_every)
-    count = ks.size
-    c, lane = divmod(b, arrays.width)
-    own = rec[c, :count].reshape(count, rec.shape[-1] // arrays.width, arrays.width)[..., lane]
-    n = arrays.n_stands
+def recorded_periods(k0: int, done: int, record_every: int) -> np.ndarray:
+    """The periods of [k0, k0 + done) that are recorded: those whose index is a multiple of ``record_every``."""
+    return np.arange(k0 + (-k0) % record_every, k0 + done, record_every)
+
+
+def lane_records(rec: np.ndarray, arrays: EngineArrays, c: int, count: int) -> tuple[np.ndarray, ...]:
+    """Views of the first ``count`` records of chunk ``c`` with the member lane first: x (width, count,
+    n_states), u (width, count, n_inputs), then u0, u1 and s (width, count, n_loopers, 2)."""
+    n, width = arrays.n_stands, arrays.width
     n_states, n_inputs, m = 5 * n - 4, 2 * n - 1, n - 1
-    x, u = own[:, :n_states], own[:, n_states:n_states + n_inputs]
-    outputs = own[:, n_states + n_inputs:].reshape(count, 3, 2, m).transpose(0, 1, 3, 2)  # (count, part, m, 2)
-    u0, u1, s = outputs[:, 0], outputs[:, 1], outputs[:, 2]
-    tile = (lambda a: np.tile(a, (count, 1))) if tile_references else (lambda a: _held(a, count))
-    return Block(ks, x, u, u0, u1, s, tile(bank.theta_ref), tile(bank.sigma_ref), tile(bank.speed_ff),
-                 tile(bank.torque_ff))
+    lanes = rec[c, :count].reshape(count, rec.shape[-1] // width, width).transpose(2, 0, 1)
+    outputs = lanes[..., n_states + n_inputs:].reshape(width, count, 3, 2, m).transpose(0, 1, 2, 4, 3)
+    return (lanes[..., :n_states], lanes[..., n_states:n_states + n_inputs], outputs[:, :, 0], outputs[:, :, 1],
+            outputs[:, :, 2])
+
+
+def member_block(views: tuple[np.ndarray, ...], lane: int, ks: np.ndarray, bank: Bank,
+                 tile_references: bool = True) -> Block:
+    """The Block of member ``lane`` of a chunk's ``lane_records`` (views of them), recorded at periods
+    ``ks``. The references are tiled, or read-only rows of one copy."""
+    x, u, u0, u1, s = (v[lane] for v in views)
+    refs = (bank.theta_ref, bank.sigma_ref, bank.speed_ff, bank.torque_ff)
+    if tile_references:
+        return Block(ks, x, u, u0, u1, s, *(np.tile(a, (ks.size, 1)) for a in refs))
+    held = _held(np.concatenate(refs), ks.size)
+    m, n = bank.theta_ref.size, bank.speed_ff.size
+    return Block(ks, x, u, u0, u1, s, held[:, :m], held[:, m:2 * m], held[:, 2 * m:2 * m + n], held[:, 2 * m + n:])
 
 
 class Simulation:
@@ -252,7 +263,8 @@ class Simulation:
         kernel.advance(*self._arrays.kernel_arrays(), self.plant,
                        np.ascontiguousarray(dist, dtype=float).reshape(n, lay.n_disturbances, 1), self.period_s,
                        self.substeps, self.k, self.record_every, rec, status, done)
-        block = member_block(rec, self._arrays, 0, self.k, int(done[0]), self.record_every, self.bank)
+        ks = recorded_periods(self.k, int(done[0]), self.record_every)
+        block = member_block(lane_records(rec, self._arrays, 0, ks.size), 0, ks, self.bank)
         self.k += int(done[0])
         self.status = int(status[0])
         return block
