@@ -8,9 +8,12 @@ Measures, in one run of this script:
   recorded as the scenario says (every period);
 * ``rtf_batch``: the aggregate real-time factor (member-seconds per wall second) of
   ``BatchSimulation`` with N = 1, 10, 100 members (seeds 1..N, so different disturbances), over a
-  shorter horizon (``--batch-seconds``);
+  shorter horizon (``--batch-seconds``), recording every period and dropping each advance's Blocks
+  before the next, as a consumer that reduces them does (so the engine records into the same buffer);
 * ``rtf_batch_100_record_every_1000``: the batch of 100 again, recording one period in a thousand, so
   that the cost of the records (memory-bound at N = 100) shows beside the engine's own;
+* ``rtf_batch_100_blocks_kept``: the batch of 100 keeping every Block to the end, so that each advance
+  records into freshly mapped memory (what a consumer that keeps whole traces pays);
 * ``speedup_vs_solve_ivp``: ``rtf_single`` over the real-time factor of
   ``millsim.sim.reference.integrate_reference`` (DOP853, rtol 1e-10, on ``millsim.physics.mill.rhs``,
   the engine's own controllers), timed over ``--peer-seconds`` of the disturbed run (from t = 1 s) and
@@ -124,15 +127,20 @@ def batch_inputs(scenario, p, n_members: int, seconds: float) -> tuple[list, lis
     return tables, blocks
 
 
-def time_batch(scenario, p, controllers, tables, blocks, record_every: int | None = None) -> Clocks:
-    """Times of ``BatchSimulation.advance_with`` through ``blocks``; ``record_every`` overrides the scenario's."""
+def time_batch(scenario, p, controllers, tables, blocks, record_every: int | None = None, keep: bool = False) -> Clocks:
+    """Times of ``BatchSimulation.advance_with`` through ``blocks``; ``record_every`` overrides the scenario's.
+    The returned Blocks are dropped at once, as by a consumer that reduces each advance before the next
+    (so the engine writes the same record buffer again), or with ``keep`` all kept to the end."""
     batch = BatchSimulation([BatchMember(p, controllers, t, scenario.speed_cascade) for t in tables],
                             period_s=scenario.control_period_s, substeps=scenario.substeps,
                             record_every=record_every or scenario.record_every)
-    clocks = Clocks()
+    clocks, kept = Clocks(), []
     for dist in blocks:
         with clocks:
-            batch.advance_with(dist)
+            out = batch.advance_with(dist)
+        if keep:
+            kept.append(out)
+        del out
     assert batch.running.all(), "the benchmark batch must not diverge"
     return clocks
 
@@ -173,13 +181,14 @@ def main() -> None:
     cases = {"single": lambda: time_single(scenario, p, controllers, dist),
              **{str(n): partial(time_batch, scenario, p, controllers, *inputs[n]) for n in BATCH_SIZES},
              "sparse": partial(time_batch, scenario, p, controllers, *inputs[BATCH_SIZES[-1]], SPARSE_RECORDING),
+             "kept": partial(time_batch, scenario, p, controllers, *inputs[BATCH_SIZES[-1]], keep=True),
              "peer": lambda: time_solve_ivp(scenario, p, controllers, dist, args.peer_seconds)}
     runs = {name: [] for name in cases}
     for _ in range(args.repeats):  # round-robin: every figure samples the same spells of a machine whose speed drifts
         for name, case in cases.items():
             runs[name].append(case())
     timed = {name: best(r) for name, r in runs.items()}
-    single, sparse, peer = timed["single"], timed["sparse"], timed["peer"]
+    single, sparse, kept, peer = timed["single"], timed["sparse"], timed["kept"], timed["peer"]
     batches = {str(n): timed[str(n)] for n in BATCH_SIZES}
     rtf_single = SINGLE_SECONDS / single.wall
     rtf_batch = {n: int(n) * args.batch_seconds / c.wall for n, c in batches.items()}
@@ -194,6 +203,8 @@ def main() -> None:
         "us_per_member_period": {n: round(1e3 / v, 3) for n, v in rtf_batch.items()},
         # the same batch of 100 recording one period in SPARSE_RECORDING: what the records cost
         f"rtf_batch_100_record_every_{SPARSE_RECORDING}": round(BATCH_SIZES[-1] * args.batch_seconds / sparse.wall, 1),
+        # the same batch of 100 keeping every Block: each advance records into freshly mapped memory
+        "rtf_batch_100_blocks_kept": round(BATCH_SIZES[-1] * args.batch_seconds / kept.wall, 1),
         "by_cpu_time": {"rtf_single": round(SINGLE_SECONDS / single.cpu, 1),
                         "rtf_batch": {n: round(int(n) * args.batch_seconds / c.cpu, 1) for n, c in batches.items()},
                         "rtf_solve_ivp": round(args.peer_seconds / peer.cpu, 3)},
@@ -212,6 +223,9 @@ def main() -> None:
     sparse_rtf = result[f"rtf_batch_100_record_every_{SPARSE_RECORDING}"]
     print(f"batch of 100 recording every {SPARSE_RECORDING}th period: {sparse_rtf:,.0f}x "
           f"({1e3 / sparse_rtf:.3f} us per member-period; the difference is what recording costs)")
+    kept_rtf = result["rtf_batch_100_blocks_kept"]
+    print(f"batch of 100 keeping every block: {kept_rtf:,.0f}x ({1e3 / kept_rtf:.3f} us per member-period; "
+          "each advance's records in fresh memory)")
     print(f"solve_ivp peer: {rtf_peer:.3f}x real time ({args.peer_seconds:g} s from t = 1 s, scaled); "
           f"engine speed-up {rtf_single / rtf_peer:,.0f}x")
     print(f"outside the clock: disturbance table {table_us:.2f} us per period, compile/load {warmup_s:.1f} s")

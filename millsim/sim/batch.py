@@ -16,8 +16,7 @@ from millsim.control.base import LooperController
 from millsim.errors import ScenarioError
 from millsim.params import MillParams
 from millsim.sim import kernel
-from millsim.sim.engine import (Block, EngineArrays, Simulation, lane_records, member_block, record_buffer,
-                                recorded_periods)
+from millsim.sim.engine import Block, EngineArrays, Simulation, lane_records, member_block, recorded_periods
 
 
 class DisturbanceSource(Protocol):
@@ -98,7 +97,7 @@ class BatchSimulation:
         if dist.shape[1:] != (self.layout.n_disturbances, self.n_members):
             raise ScenarioError(f"dist: shape {dist.shape} is not (n_periods, {self.layout.n_disturbances}, "
                                 f"{self.n_members})")
-        rec = record_buffer(self.layout, self.k, n_periods, self.record_every, self.arrays)
+        rec = self.arrays.records(self.k, n_periods, self.record_every)
         status = np.array([sim.status for sim in self.members], dtype=np.int64)
         done = np.zeros(self.n_members, dtype=np.int64)
         kernel.advance(*self.arrays.kernel_arrays(), self.plant, np.ascontiguousarray(dist, dtype=float), self.period_s,

@@ -7,6 +7,7 @@ events (setpoints, controller switches, faults) are applied between blocks. ``mi
 advances many of them together through the same kernel.
 """
 import math
+import sys
 from dataclasses import dataclass
 
 import numpy as np
@@ -133,6 +134,30 @@ class EngineArrays:
         self.x = np.zeros((n_chunks, n_states, self.width))
         self.cs = np.zeros((n_chunks, kernel.CS_SIZE * kernel.ROW))
         self.bank = np.zeros((n_chunks, kernel.BANK_SLOTS * kernel.ROW))
+        self._records, self._unshared = None, 0
+
+    def records(self, k: int, n_periods: int, record_every: int) -> np.ndarray:
+        """A buffer for the records of the periods of [k, k + n_periods) that are recorded, in the kernel's
+        layout: (n_chunks, n_rec, record_size * width).
+
+        The previous buffer is handed out again if it has the same shape and nothing holds it any more (no
+        Block of it, nor any view of one, is alive): a consumer that reduces each block before the next
+        advance then writes into memory already mapped, instead of having the OS zero fresh pages, which
+        costs about as much as writing the records (64 MB a block for 100 members). A buffer that anything
+        still references is never written again.
+        """
+        first = (-k) % record_every
+        n_rec = max(0, math.ceil((n_periods - first) / record_every))
+        shape = (self.x.shape[0], n_rec, kernel.record_size(self.n_stands) * self.width)
+        if self._records is None or self._records.shape != shape or self._holders() != self._unshared:
+            self._records = np.empty(shape)
+            self._unshared = self._holders()
+        return self._records
+
+    def _holders(self) -> int:
+        """References to the record buffer, ours included. Compared with the count of a fresh buffer taken
+        the same way, so that how the interpreter counts (it may borrow references) cancels out."""
+        return sys.getrefcount(self._records)
 
     def member(self, b: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         c, lane = divmod(b, self.width)
@@ -142,14 +167,6 @@ class EngineArrays:
 
     def kernel_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         return self.x, self.cs, self.bank
-
-
-def record_buffer(lay, k: int, n_periods: int, record_every: int, arrays: EngineArrays) -> np.ndarray:
-    """Empty records in the kernel's layout, (n_chunks, n_rec, record_size * width), for the periods of
-    [k, k + n_periods) that are recorded."""
-    first = (-k) % record_every
-    n_rec = max(0, math.ceil((n_periods - first) / record_every))
-    return np.empty((arrays.x.shape[0], n_rec, kernel.record_size(lay.n_stands) * arrays.width))
 
 
 def _held(values: np.ndarray, count: int) -> np.ndarray:
@@ -258,7 +275,7 @@ class Simulation:
             raise MillsimError("advance: this simulation is a member of a batch; advance the batch")
         lay = self.layout
         n = dist.shape[0]
-        rec = record_buffer(lay, self.k, n, self.record_every, self._arrays)
+        rec = self._arrays.records(self.k, n, self.record_every)
         status, done = np.zeros(1, dtype=np.int64), np.zeros(1, dtype=np.int64)
         kernel.advance(*self._arrays.kernel_arrays(), self.plant,
                        np.ascontiguousarray(dist, dtype=float).reshape(n, lay.n_disturbances, 1), self.period_s,

@@ -82,6 +82,28 @@ def test_members_of_several_chunks_and_a_spare_lane_match_their_runs_alone(plant
         _assert_same_block(blocks[b], _alone(member, 1).advance(member.disturbances.block(0, 1200)))
 
 
+def test_records_are_written_again_only_once_nothing_holds_them(plantwide):
+    scenario, p, designs = plantwide
+    members = _members(scenario, p, designs)[:3]
+    batch = BatchSimulation(members)
+    first = batch.advance(200)  # kept whole
+    first_x = [blk.x.copy() for blk in first]
+    second = batch.advance(200)
+    assert not np.shares_memory(first[0].x, second[0].x)
+    column = second[1].u[:, 2]  # of the second block only a view of one input is kept
+    column_then = column.copy()
+    del second
+    third = batch.advance(200)
+    address = third[0].x.__array_interface__["data"][0]
+    del third  # nothing holds the third buffer now
+    fourth = batch.advance(200)
+    assert fourth[0].x.__array_interface__["data"][0] == address  # written again, not freshly mapped
+    assert np.array_equal(column, column_then) and all(np.array_equal(b.x, x) for b, x in zip(first, first_x))
+    alone = _alone(members[0], 1)
+    alone.advance(members[0].disturbances.block(0, 600))
+    _assert_same_block(fourth[0], alone.advance(members[0].disturbances.block(600, 800)))
+
+
 def test_a_diverging_member_stops_alone(plantwide):
     scenario, p, designs = plantwide
     members = _members(scenario, p, designs)[:3]
