@@ -10,8 +10,9 @@ Measures, in one run of this script:
   ``BatchSimulation`` with N = 1, 10, 100 members (seeds 1..N, so different disturbances), over a
   shorter horizon (``--batch-seconds``), recording every period and dropping each advance's Blocks
   before the next, as a consumer that reduces them does (so the engine records into the same buffer);
-* ``rtf_batch_100_record_every_1000``: the batch of 100 again, recording one period in a thousand, so
-  that the cost of the records (memory-bound at N = 100) shows beside the engine's own;
+* ``rtf_batch_100_record_every_10`` and ``..._1000``: the batch of 100 again, recording one period in
+  ten (as 19 of the 22 nightly scenarios do) and in a thousand, so that the cost of the records
+  (memory-bound at N = 100) shows beside the engine's own;
 * ``rtf_batch_100_blocks_kept``: the batch of 100 keeping every Block to the end, so that each advance
   records into freshly mapped memory (what a consumer that keeps whole traces pays);
 * ``speedup_vs_solve_ivp``: ``rtf_single`` over the real-time factor of
@@ -55,7 +56,8 @@ from millsim.sim.reference import integrate_reference  # noqa: E402
 SCENARIO = ROOT / "schedules" / "scenarios" / "plantwide-paper.yaml"
 SINGLE_SECONDS = 60.0
 BATCH_SIZES = (1, 10, 100)
-SPARSE_RECORDING = 1000  # periods per record in the recording-cost peer
+# periods per record in the recording peers: as 19 of the 22 nightly scenarios record, and almost not at all
+SPARSE_RECORDINGS = (10, 1000)
 
 
 def machine() -> dict:
@@ -180,7 +182,8 @@ def main() -> None:
     inputs = {n: batch_inputs(scenario, p, n, args.batch_seconds) for n in BATCH_SIZES}
     cases = {"single": lambda: time_single(scenario, p, controllers, dist),
              **{str(n): partial(time_batch, scenario, p, controllers, *inputs[n]) for n in BATCH_SIZES},
-             "sparse": partial(time_batch, scenario, p, controllers, *inputs[BATCH_SIZES[-1]], SPARSE_RECORDING),
+             **{f"every_{r}": partial(time_batch, scenario, p, controllers, *inputs[BATCH_SIZES[-1]], r)
+                for r in SPARSE_RECORDINGS},
              "kept": partial(time_batch, scenario, p, controllers, *inputs[BATCH_SIZES[-1]], keep=True),
              "peer": lambda: time_solve_ivp(scenario, p, controllers, dist, args.peer_seconds)}
     runs = {name: [] for name in cases}
@@ -188,7 +191,7 @@ def main() -> None:
         for name, case in cases.items():
             runs[name].append(case())
     timed = {name: best(r) for name, r in runs.items()}
-    single, sparse, kept, peer = timed["single"], timed["sparse"], timed["kept"], timed["peer"]
+    single, kept, peer = timed["single"], timed["kept"], timed["peer"]
     batches = {str(n): timed[str(n)] for n in BATCH_SIZES}
     rtf_single = SINGLE_SECONDS / single.wall
     rtf_batch = {n: int(n) * args.batch_seconds / c.wall for n, c in batches.items()}
@@ -201,8 +204,9 @@ def main() -> None:
         "machine": machine(),
         "rtf_solve_ivp": round(rtf_peer, 3),
         "us_per_member_period": {n: round(1e3 / v, 3) for n, v in rtf_batch.items()},
-        # the same batch of 100 recording one period in SPARSE_RECORDING: what the records cost
-        f"rtf_batch_100_record_every_{SPARSE_RECORDING}": round(BATCH_SIZES[-1] * args.batch_seconds / sparse.wall, 1),
+        # the same batch of 100 recording one period in 10, and in 1000: what the records cost
+        **{f"rtf_batch_100_record_every_{r}": round(BATCH_SIZES[-1] * args.batch_seconds / timed[f"every_{r}"].wall, 1)
+           for r in SPARSE_RECORDINGS},
         # the same batch of 100 keeping every Block: each advance records into freshly mapped memory
         "rtf_batch_100_blocks_kept": round(BATCH_SIZES[-1] * args.batch_seconds / kept.wall, 1),
         "by_cpu_time": {"rtf_single": round(SINGLE_SECONDS / single.cpu, 1),
@@ -220,9 +224,10 @@ def main() -> None:
     print(f"one 60 s plant-wide run: {rtf_single:,.0f}x real time ({single.wall / n_single * 1e6:.2f} us per period)")
     for n, v in rtf_batch.items():
         print(f"batch of {n:>3}: {v:,.0f}x real time in aggregate ({1e3 / v:.3f} us per member-period)")
-    sparse_rtf = result[f"rtf_batch_100_record_every_{SPARSE_RECORDING}"]
-    print(f"batch of 100 recording every {SPARSE_RECORDING}th period: {sparse_rtf:,.0f}x "
-          f"({1e3 / sparse_rtf:.3f} us per member-period; the difference is what recording costs)")
+    for r in SPARSE_RECORDINGS:
+        sparse_rtf = result[f"rtf_batch_100_record_every_{r}"]
+        print(f"batch of 100 recording every {r}th period: {sparse_rtf:,.0f}x "
+              f"({1e3 / sparse_rtf:.3f} us per member-period; the difference is what recording costs)")
     kept_rtf = result["rtf_batch_100_blocks_kept"]
     print(f"batch of 100 keeping every block: {kept_rtf:,.0f}x ({1e3 / kept_rtf:.3f} us per member-period; "
           "each advance's records in fresh memory)")
