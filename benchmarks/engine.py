@@ -25,7 +25,7 @@ the kernel is compiled (or loaded from numba's cache) before the clocks start. T
 to one CPU; each figure is the best of ``--repeats`` by wall time (``by_cpu_time`` repeats them by
 the process's CPU time, for a shared box). The repeats go round-robin over all the figures, solve_ivp
 included, so that the ratios compare runs from the same spells of a machine whose speed drifts (a VM's
-did by 1.7x over minutes). ``--json`` prints one line.
+did by 1.8x over minutes). ``--json`` prints one line.
 
     .venv/bin/python benchmarks/engine.py [--json]
 """
@@ -194,7 +194,8 @@ def main() -> None:
     single, kept, peer = timed["single"], timed["kept"], timed["peer"]
     batches = {str(n): timed[str(n)] for n in BATCH_SIZES}
     rtf_single = SINGLE_SECONDS / single.wall
-    rtf_batch = {n: int(n) * args.batch_seconds / c.wall for n, c in batches.items()}
+    batch_rtf = lambda n, clocks: n * args.batch_seconds / clocks.wall  # noqa: E731  member-seconds per second
+    rtf_batch = {n: batch_rtf(int(n), c) for n, c in batches.items()}
     rtf_peer = args.peer_seconds / peer.wall
 
     result = {
@@ -205,10 +206,10 @@ def main() -> None:
         "rtf_solve_ivp": round(rtf_peer, 3),
         "us_per_member_period": {n: round(1e3 / v, 3) for n, v in rtf_batch.items()},
         # the same batch of 100 recording one period in 10, and in 1000: what the records cost
-        **{f"rtf_batch_100_record_every_{r}": round(BATCH_SIZES[-1] * args.batch_seconds / timed[f"every_{r}"].wall, 1)
+        **{f"rtf_batch_100_record_every_{r}": round(batch_rtf(BATCH_SIZES[-1], timed[f"every_{r}"]), 1)
            for r in SPARSE_RECORDINGS},
         # the same batch of 100 keeping every Block: each advance records into freshly mapped memory
-        "rtf_batch_100_blocks_kept": round(BATCH_SIZES[-1] * args.batch_seconds / kept.wall, 1),
+        "rtf_batch_100_blocks_kept": round(batch_rtf(BATCH_SIZES[-1], kept), 1),
         "by_cpu_time": {"rtf_single": round(SINGLE_SECONDS / single.cpu, 1),
                         "rtf_batch": {n: round(int(n) * args.batch_seconds / c.cpu, 1) for n, c in batches.items()},
                         "rtf_solve_ivp": round(args.peer_seconds / peer.cpu, 3)},

@@ -146,8 +146,7 @@ class EngineArrays:
         costs about as much as writing the records (64 MB a block for 100 members). A buffer that anything
         still references is never written again.
         """
-        first = (-k) % record_every
-        n_rec = max(0, math.ceil((n_periods - first) / record_every))
+        n_rec = recorded_periods(k, n_periods, record_every).size
         shape = (self.x.shape[0], n_rec, kernel.record_size(self.n_stands) * self.width)
         if self._records is None or self._records.shape != shape or self._holders() != self._unshared:
             self._records = np.empty(shape)
@@ -169,11 +168,10 @@ class EngineArrays:
         return self.x, self.cs, self.bank
 
 
-def _held(values: np.ndarray, count: int) -> np.ndarray:
-    """A copy of ``values`` (1-D) seen as ``count`` identical read-only rows (stride 0, like
-    ``np.broadcast_to``, whose checks cost more than the rest of a Block)."""
-    row = np.array(values, dtype=float)
-    held = np.ndarray((count, row.size), buffer=row, strides=(0, row.itemsize))
+def _held(row: np.ndarray, count: int) -> np.ndarray:
+    """``row`` (1-D, contiguous, owned by the result from now on) seen as ``count`` identical read-only rows
+    (stride 0, like ``np.broadcast_to``, whose checks cost more than the rest of a Block)."""
+    held = np.ndarray((count, row.size), dtype=row.dtype, buffer=row, strides=(0, row.itemsize))
     held.flags.writeable = False
     return held
 
@@ -202,7 +200,7 @@ def member_block(views: tuple[np.ndarray, ...], lane: int, ks: np.ndarray, bank:
     refs = (bank.theta_ref, bank.sigma_ref, bank.speed_ff, bank.torque_ff)
     if tile_references:
         return Block(ks, x, u, u0, u1, s, *(np.tile(a, (ks.size, 1)) for a in refs))
-    held = _held(np.concatenate(refs), ks.size)
+    held = _held(np.concatenate(refs), ks.size)  # one copy of the values during the block
     m, n = bank.theta_ref.size, bank.speed_ff.size
     return Block(ks, x, u, u0, u1, s, held[:, :m], held[:, m:2 * m], held[:, 2 * m:2 * m + n], held[:, 2 * m + n:])
 
@@ -211,7 +209,7 @@ class Simulation:
     """A mill under its looper controllers, advanced in blocks of control periods from the trim.
 
     ``x``, ``cs`` and ``bank`` are views of the kernel's arrays (assigning ``x`` or ``cs`` copies into
-    them); a Block's records are views of one buffer per ``advance``.
+    them); a Block's records are views of its advance's buffer (``EngineArrays.records``).
     """
 
     def __init__(self, p: MillParams, controllers: list[LooperController], *, period_s: float = 1e-3,

@@ -78,6 +78,7 @@ CS_SIZE = 19
 # --- a chunk's working rows ---------------------------------------------------------------------------
 X_THETA, X_OMEGA, X_SIGMA, X_TORQUE, X_SPEED = range(5)  # by looper, X_SPEED by stand
 X_ROWS = 6  # the last is slack for the padded loops' reads past the speeds
+STAGE_SCRATCH = (4, 2 * ROW)  # _stage's scratch: tensions, slips, and sin, cos of the angle at the step's start
 U_TORQUE, U_SPEED = range(2)  # by looper, by stand
 U_ROWS = 2
 T_BASE, T_TENSION_GAIN, T_SEEN_DH, T_SEEN_DK = range(4)  # by stand
@@ -268,7 +269,7 @@ def _update_gauge_terms(plant, d, width, terms):
 def _stage(xin, d, uw, terms, pl, n, width, scratch, x0, acc, xnext, c, first, last):
     """One evaluation k = dx/dt of a chunk of ``n`` stands at ``xin``, folded into the Runge-Kutta sums
     of ``_rk4_step``; ``d`` is the period's disturbances (``_gather_period``, with PAD spare entries at
-    the end), ``uw`` the actuator references. ``scratch`` is (4, 2 * ROW); its last two rows keep the sine
+    the end), ``uw`` the actuator references. ``scratch`` is ``STAGE_SCRATCH``; its last two rows keep the sine
     and cosine of the angle at ``x0`` from the first stage. Inlined, so the flags fold away.
 
     Only the state entries are meaningful; the padded entries past them hold whatever they compute.
@@ -474,7 +475,7 @@ def _working_state(x, n, width):
 @nb.njit(**JIT)
 def _derivative(xw, d, uw, terms, pl, n, width, out):
     """dx/dt of a chunk in working rows: a stage with x0 = 0 and c = 1 (exact: 0 + 1 k = k)."""
-    _stage(xw, d, uw, terms, pl, n, width, np.empty((4, 2 * ROW)), np.zeros_like(xw), np.zeros_like(xw), out, 1.0,
+    _stage(xw, d, uw, terms, pl, n, width, np.empty(STAGE_SCRATCH), np.zeros_like(xw), np.zeros_like(xw), out, 1.0,
            True, False)
 
 
@@ -656,7 +657,7 @@ def advance(x, cs, bank, plant, dist, period, substeps, k_offset, record_every, 
     n_work = X_ROWS * ROW
     xw, hold_x = np.zeros((n_chunks, n_work)), np.zeros((n_chunks, n_work))
     terms, hold_cs = np.full((n_chunks, T_ROWS * ROW), np.nan), cs.copy()
-    scratch = (np.zeros(U_ROWS * ROW), np.zeros(n_work), np.zeros(n_work), np.zeros(n_work), np.zeros((4, 2 * ROW)),
+    scratch = (np.zeros(U_ROWS * ROW), np.zeros(n_work), np.zeros(n_work), np.zeros(n_work), np.zeros(STAGE_SCRATCH),
                np.zeros(dist.shape[1] * width + PAD))  # the padded loops read up to PAD past the end
     running = np.zeros(n_chunks, dtype=np.bool_)
     done[:] = 0
