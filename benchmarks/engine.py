@@ -29,6 +29,7 @@ did by 1.8x over minutes). ``--json`` prints one line.
 
     .venv/bin/python benchmarks/engine.py [--json]
 """
+
 import argparse
 import json
 import os
@@ -67,8 +68,13 @@ def machine() -> dict:
             model = next(line.split(":", 1)[1].strip() for line in f if line.startswith("model name"))
     except (OSError, StopIteration):
         pass
-    return {"cpu": model, "nproc": os.cpu_count(), "python": platform.python_version(), "numba": numba.__version__,
-            "numpy": np.__version__}
+    return {
+        "cpu": model,
+        "nproc": os.cpu_count(),
+        "python": platform.python_version(),
+        "numba": numba.__version__,
+        "numpy": np.__version__,
+    }
 
 
 def pin_to_one_cpu() -> None:
@@ -84,8 +90,14 @@ def setup(seconds: float):
 
 
 def make_sim(scenario, p, controllers) -> Simulation:
-    return Simulation(p, controllers, period_s=scenario.control_period_s, substeps=scenario.substeps,
-                      cascade=scenario.speed_cascade, record_every=scenario.record_every)
+    return Simulation(
+        p,
+        controllers,
+        period_s=scenario.control_period_s,
+        substeps=scenario.substeps,
+        cascade=scenario.speed_cascade,
+        record_every=scenario.record_every,
+    )
 
 
 class Clocks:
@@ -114,7 +126,7 @@ def time_single(scenario, p, controllers, dist) -> Clocks:
     clocks = Clocks()
     with clocks:
         for k0 in range(0, dist.shape[0], BLOCK_PERIODS):
-            sim.advance(dist[k0:k0 + BLOCK_PERIODS])
+            sim.advance(dist[k0 : k0 + BLOCK_PERIODS])
     assert sim.status == 0 and sim.k == dist.shape[0], "the benchmark run must not diverge"
     return clocks
 
@@ -124,8 +136,10 @@ def batch_inputs(scenario, p, n_members: int, seconds: float) -> tuple[list, lis
     op = trim_mill(p)
     tables = [DisturbanceTable(scenario, p, op, seed) for seed in range(1, n_members + 1)]
     n_total = int(round(seconds / scenario.control_period_s))
-    blocks = [np.stack([t.block(k0, min(k0 + BLOCK_PERIODS, n_total)) for t in tables], axis=-1)
-              for k0 in range(0, n_total, BLOCK_PERIODS)]
+    blocks = [
+        np.stack([t.block(k0, min(k0 + BLOCK_PERIODS, n_total)) for t in tables], axis=-1)
+        for k0 in range(0, n_total, BLOCK_PERIODS)
+    ]
     return tables, blocks
 
 
@@ -133,9 +147,12 @@ def time_batch(scenario, p, controllers, tables, blocks, record_every: int | Non
     """Times of ``BatchSimulation.advance_with`` through ``blocks``; ``record_every`` overrides the scenario's.
     The returned Blocks are dropped at once, as by a consumer that reduces each advance before the next
     (so the engine writes the same record buffer again), or with ``keep`` all kept to the end."""
-    batch = BatchSimulation([BatchMember(p, controllers, t, scenario.speed_cascade) for t in tables],
-                            period_s=scenario.control_period_s, substeps=scenario.substeps,
-                            record_every=record_every or scenario.record_every)
+    batch = BatchSimulation(
+        [BatchMember(p, controllers, t, scenario.speed_cascade) for t in tables],
+        period_s=scenario.control_period_s,
+        substeps=scenario.substeps,
+        record_every=record_every or scenario.record_every,
+    )
     clocks, kept = Clocks(), []
     for dist in blocks:
         with clocks:
@@ -155,7 +172,7 @@ def time_solve_ivp(scenario, p, controllers, dist, seconds: float) -> Clocks:
     sim.advance(dist[:start_k])
     clocks = Clocks()
     with clocks:
-        integrate_reference(sim, dist[start_k:start_k + n])
+        integrate_reference(sim, dist[start_k : start_k + n])
     return clocks
 
 
@@ -180,12 +197,16 @@ def main() -> None:
     warmup_s = time.perf_counter() - start
 
     inputs = {n: batch_inputs(scenario, p, n, args.batch_seconds) for n in BATCH_SIZES}
-    cases = {"single": lambda: time_single(scenario, p, controllers, dist),
-             **{str(n): partial(time_batch, scenario, p, controllers, *inputs[n]) for n in BATCH_SIZES},
-             **{f"every_{r}": partial(time_batch, scenario, p, controllers, *inputs[BATCH_SIZES[-1]], r)
-                for r in SPARSE_RECORDINGS},
-             "kept": partial(time_batch, scenario, p, controllers, *inputs[BATCH_SIZES[-1]], keep=True),
-             "peer": lambda: time_solve_ivp(scenario, p, controllers, dist, args.peer_seconds)}
+    cases = {
+        "single": lambda: time_single(scenario, p, controllers, dist),
+        **{str(n): partial(time_batch, scenario, p, controllers, *inputs[n]) for n in BATCH_SIZES},
+        **{
+            f"every_{r}": partial(time_batch, scenario, p, controllers, *inputs[BATCH_SIZES[-1]], r)
+            for r in SPARSE_RECORDINGS
+        },
+        "kept": partial(time_batch, scenario, p, controllers, *inputs[BATCH_SIZES[-1]], keep=True),
+        "peer": lambda: time_solve_ivp(scenario, p, controllers, dist, args.peer_seconds),
+    }
     runs = {name: [] for name in cases}
     for _ in range(args.repeats):  # round-robin: every figure samples the same spells of a machine whose speed drifts
         for name, case in cases.items():
@@ -194,7 +215,7 @@ def main() -> None:
     single, kept, peer = timed["single"], timed["kept"], timed["peer"]
     batches = {str(n): timed[str(n)] for n in BATCH_SIZES}
     rtf_single = SINGLE_SECONDS / single.wall
-    batch_rtf = lambda n, clocks: n * args.batch_seconds / clocks.wall  # noqa: E731  member-seconds per second
+    batch_rtf = lambda n, clocks: n * args.batch_seconds / clocks.wall
     rtf_batch = {n: batch_rtf(int(n), c) for n, c in batches.items()}
     rtf_peer = args.peer_seconds / peer.wall
 
@@ -206,17 +227,29 @@ def main() -> None:
         "rtf_solve_ivp": round(rtf_peer, 3),
         "us_per_member_period": {n: round(1e3 / v, 3) for n, v in rtf_batch.items()},
         # the same batch of 100 recording one period in 10, and in 1000: what the records cost
-        **{f"rtf_batch_100_record_every_{r}": round(batch_rtf(BATCH_SIZES[-1], timed[f"every_{r}"]), 1)
-           for r in SPARSE_RECORDINGS},
+        **{
+            f"rtf_batch_100_record_every_{r}": round(batch_rtf(BATCH_SIZES[-1], timed[f"every_{r}"]), 1)
+            for r in SPARSE_RECORDINGS
+        },
         # the same batch of 100 keeping every Block: each advance records into freshly mapped memory
         "rtf_batch_100_blocks_kept": round(batch_rtf(BATCH_SIZES[-1], kept), 1),
-        "by_cpu_time": {"rtf_single": round(SINGLE_SECONDS / single.cpu, 1),
-                        "rtf_batch": {n: round(int(n) * args.batch_seconds / c.cpu, 1) for n, c in batches.items()},
-                        "rtf_solve_ivp": round(args.peer_seconds / peer.cpu, 3)},
-        "settings": {"single_s": SINGLE_SECONDS, "batch_s": args.batch_seconds,
-                     "solve_ivp_s": f"{args.peer_seconds:g} from t = 1 s, scaled", "repeats": f"{args.repeats}, round-robin",
-                     "record_every": scenario.record_every, "one_cpu": hasattr(os, "sched_setaffinity")},
-        "outside_the_clock": {"disturbance_table_us_per_period": round(table_us, 2), "compile_or_load_s": round(warmup_s, 1)},
+        "by_cpu_time": {
+            "rtf_single": round(SINGLE_SECONDS / single.cpu, 1),
+            "rtf_batch": {n: round(int(n) * args.batch_seconds / c.cpu, 1) for n, c in batches.items()},
+            "rtf_solve_ivp": round(args.peer_seconds / peer.cpu, 3),
+        },
+        "settings": {
+            "single_s": SINGLE_SECONDS,
+            "batch_s": args.batch_seconds,
+            "solve_ivp_s": f"{args.peer_seconds:g} from t = 1 s, scaled",
+            "repeats": f"{args.repeats}, round-robin",
+            "record_every": scenario.record_every,
+            "one_cpu": hasattr(os, "sched_setaffinity"),
+        },
+        "outside_the_clock": {
+            "disturbance_table_us_per_period": round(table_us, 2),
+            "compile_or_load_s": round(warmup_s, 1),
+        },
     }
     if args.json:
         print(json.dumps(result))
@@ -227,13 +260,19 @@ def main() -> None:
         print(f"batch of {n:>3}: {v:,.0f}x real time in aggregate ({1e3 / v:.3f} us per member-period)")
     for r in SPARSE_RECORDINGS:
         sparse_rtf = result[f"rtf_batch_100_record_every_{r}"]
-        print(f"batch of 100 recording every {r}th period: {sparse_rtf:,.0f}x "
-              f"({1e3 / sparse_rtf:.3f} us per member-period; the difference is what recording costs)")
+        print(
+            f"batch of 100 recording every {r}th period: {sparse_rtf:,.0f}x "
+            f"({1e3 / sparse_rtf:.3f} us per member-period; the difference is what recording costs)"
+        )
     kept_rtf = result["rtf_batch_100_blocks_kept"]
-    print(f"batch of 100 keeping every block: {kept_rtf:,.0f}x ({1e3 / kept_rtf:.3f} us per member-period; "
-          "each advance's records in fresh memory)")
-    print(f"solve_ivp peer: {rtf_peer:.3f}x real time ({args.peer_seconds:g} s from t = 1 s, scaled); "
-          f"engine speed-up {rtf_single / rtf_peer:,.0f}x")
+    print(
+        f"batch of 100 keeping every block: {kept_rtf:,.0f}x ({1e3 / kept_rtf:.3f} us per member-period; "
+        "each advance's records in fresh memory)"
+    )
+    print(
+        f"solve_ivp peer: {rtf_peer:.3f}x real time ({args.peer_seconds:g} s from t = 1 s, scaled); "
+        f"engine speed-up {rtf_single / rtf_peer:,.0f}x"
+    )
     print(f"outside the clock: disturbance table {table_us:.2f} us per period, compile/load {warmup_s:.1f} s")
     print(f"by CPU time instead of wall time: {result['by_cpu_time']}")
 

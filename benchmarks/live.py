@@ -10,6 +10,7 @@ configured rate.
     .venv/bin/python benchmarks/live.py --seconds 60            # the README figures
     .venv/bin/python benchmarks/live.py --seconds 10 --json     # for machines
 """
+
 import argparse
 import concurrent.futures as cf
 import json
@@ -129,8 +130,13 @@ def lag_spikes(lags_ms, started: float, block_ms: float, limit_ms: float, steal:
         if over and not previous_over:
             t_end = started + (i + 1) * block_ms * 1e-3 + lag * 1e-3
             stolen = steal.steal_s(t_end - 0.1, t_end)
-            spikes.append({"t_s": round(t_end - started, 3), "lag_ms": round(float(lag), 1),
-                           "steal_ms_in_last_100ms": None if stolen is None else round(stolen * 1e3, 1)})
+            spikes.append(
+                {
+                    "t_s": round(t_end - started, 3),
+                    "lag_ms": round(float(lag), 1),
+                    "steal_ms_in_last_100ms": None if stolen is None else round(stolen * 1e3, 1),
+                }
+            )
         previous_over = over
     return spikes
 
@@ -165,9 +171,14 @@ def run(args) -> dict:
     archive_dir = Path(tempfile.mkdtemp(prefix="millsim-bench-")) if args.archive else None
     bus = ZenohBus.open(args.mill, listen=[endpoint])
     designer = cf.ThreadPoolExecutor(1)
-    config = LiveConfig(mill=args.mill, block_periods=args.block_ms, record_every=record_every,
-                        archive_dir=archive_dir, archive_every=max(1, round(args.rate_hz / 100.0)),
-                        lag_window=int(args.seconds * 1000 / args.block_ms) + 2000)
+    config = LiveConfig(
+        mill=args.mill,
+        block_periods=args.block_ms,
+        record_every=record_every,
+        archive_dir=archive_dir,
+        archive_every=max(1, round(args.rate_hz / 100.0)),
+        lag_window=int(args.seconds * 1000 / args.block_ms) + 2000,
+    )
     mill = LiveMill(config, bus, designer)
     try:
         subscriber.start()
@@ -195,7 +206,7 @@ def run(args) -> dict:
         bare_lags_ms = np.asarray(pacer_results.get(timeout=30) if bare_pacer.pid is not None else [0.0])
         bus.close()
         designer.shutdown()
-    lags_ms = mill.lag.values_s()[lag_before - mill.lag.count:] * 1e3 if mill.lag.count > lag_before else np.zeros(1)
+    lags_ms = mill.lag.values_s()[lag_before - mill.lag.count :] * 1e3 if mill.lag.count > lag_before else np.zeros(1)
     published = after["published"] - before["published"]
     channels = design.params.n_loopers + design.params.n_stands
     dropped = after["dropped"] - before["dropped"] + state["telemetry"]["samples_dropped"]
@@ -206,21 +217,37 @@ def run(args) -> dict:
     spikes = lag_spikes(lags_ms, started, block_ms, LAG_LIMIT_MS, steal)
     stolen_s = steal_after - steal_before if steal_before is not None and steal_after is not None else None
     return {
-        "seconds": args.seconds, "telemetry_rate_hz": args.rate_hz, "block_ms": block_ms, "loopers": len(looper_keys),
-        "nproc": os.cpu_count(), "cpu": cpu_model(), "python": platform.python_version(),
-        "lag_ms": {"p50": float(np.percentile(lags_ms, 50)), "p99": float(np.percentile(lags_ms, 99)),
-                   "max": float(lags_ms.max())},
+        "seconds": args.seconds,
+        "telemetry_rate_hz": args.rate_hz,
+        "block_ms": block_ms,
+        "loopers": len(looper_keys),
+        "nproc": os.cpu_count(),
+        "cpu": cpu_model(),
+        "python": platform.python_version(),
+        "lag_ms": {
+            "p50": float(np.percentile(lags_ms, 50)),
+            "p99": float(np.percentile(lags_ms, 99)),
+            "max": float(lags_ms.max()),
+        },
         "lag_p99_per_block": float(np.percentile(lags_ms, 99)) / block_ms,
-        "blocks_over_10ms": int((lags_ms > LAG_LIMIT_MS).sum()), "blocks": int(lags_ms.size),
-        "bare_pacer_lag_ms": {"p50": float(np.percentile(bare_lags_ms, 50)), "p99": float(np.percentile(bare_lags_ms, 99)),
-                              "max": float(bare_lags_ms.max()),
-                              "blocks_over_10ms": int((bare_lags_ms > LAG_LIMIT_MS).sum())},
+        "blocks_over_10ms": int((lags_ms > LAG_LIMIT_MS).sum()),
+        "blocks": int(lags_ms.size),
+        "bare_pacer_lag_ms": {
+            "p50": float(np.percentile(bare_lags_ms, 50)),
+            "p99": float(np.percentile(bare_lags_ms, 99)),
+            "max": float(bare_lags_ms.max()),
+            "blocks_over_10ms": int((bare_lags_ms > LAG_LIMIT_MS).sum()),
+        },
         "lag_spikes": spikes[:20],
-        "steal_ms_per_100ms": dict(zip(("p50", "p90", "max"), np.percentile(steal.windows_ms(), [50, 90, 100]).round(1)
-                                        .tolist())) if steal.windows_ms() else None,
+        "steal_ms_per_100ms": dict(
+            zip(("p50", "p90", "max"), np.percentile(steal.windows_ms(), [50, 90, 100]).round(1).tolist())
+        )
+        if steal.windows_ms()
+        else None,
         "steal_fraction": None if stolen_s is None else stolen_s / (wall_s * os.cpu_count()),
         "overruns": state["overruns"],
-        "published": published, "dropped": dropped,
+        "published": published,
+        "dropped": dropped,
         "drop_fraction": dropped / (published + dropped) if published + dropped else 0.0,
         "subscriber_loss_fraction": 1.0 - received / expected if expected else None,
         "looper_rate_per_configured": published / channels / wall_s / args.rate_hz,
@@ -231,12 +258,17 @@ def run(args) -> dict:
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=60.0)
-    parser.add_argument("--rate-hz", type=float, default=1000.0,
-                        help="telemetry rate (1 kHz divided by a whole number)")
+    parser.add_argument(
+        "--rate-hz", type=float, default=1000.0, help="telemetry rate (1 kHz divided by a whole number)"
+    )
     parser.add_argument("--block-ms", type=int, default=5, help="control periods (1 ms) per real-time block")
     parser.add_argument("--mill", default="bench")
-    parser.add_argument("--no-archive", dest="archive", action="store_false",
-                        help="leave out the live MCAP archive (at 100 Hz by default, as `millsim serve` writes it)")
+    parser.add_argument(
+        "--no-archive",
+        dest="archive",
+        action="store_false",
+        help="leave out the live MCAP archive (at 100 Hz by default, as `millsim serve` writes it)",
+    )
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)
     report = run(args)
@@ -244,25 +276,39 @@ def main(argv=None) -> None:
         print(json.dumps(report))
         return
     lag = report["lag_ms"]
-    print(f"live mill, {report['loopers']} loopers at {report['telemetry_rate_hz']:g} Hz for {report['seconds']:g} s, "
-          f"{report['block_ms']:g} ms blocks; {report['nproc']} x {report['cpu']}")
-    print(f"  lag ms       p50 {lag['p50']:.2f}   p99 {lag['p99']:.2f}   max {lag['max']:.2f}   "
-          f"(p99 = {report['lag_p99_per_block']:.2f} blocks; overruns {report['overruns']})")
+    print(
+        f"live mill, {report['loopers']} loopers at {report['telemetry_rate_hz']:g} Hz for {report['seconds']:g} s, "
+        f"{report['block_ms']:g} ms blocks; {report['nproc']} x {report['cpu']}"
+    )
+    print(
+        f"  lag ms       p50 {lag['p50']:.2f}   p99 {lag['p99']:.2f}   max {lag['max']:.2f}   "
+        f"(p99 = {report['lag_p99_per_block']:.2f} blocks; overruns {report['overruns']})"
+    )
     steal = "n/a" if report["steal_fraction"] is None else f"{report['steal_fraction']:.1%}"
-    print(f"  over {LAG_LIMIT_MS:g} ms   {report['blocks_over_10ms']} of {report['blocks']} blocks; hypervisor steal "
-          f"{steal} of the CPUs' time, per 100 ms {report['steal_ms_per_100ms']} ms")
+    print(
+        f"  over {LAG_LIMIT_MS:g} ms   {report['blocks_over_10ms']} of {report['blocks']} blocks; hypervisor steal "
+        f"{steal} of the CPUs' time, per 100 ms {report['steal_ms_per_100ms']} ms"
+    )
     bare = report["bare_pacer_lag_ms"]
-    print(f"  peer         a bare process sleeping to the same deadlines: p50 {bare['p50']:.2f}   p99 {bare['p99']:.2f}   "
-          f"max {bare['max']:.2f} ms, {bare['blocks_over_10ms']} blocks over {LAG_LIMIT_MS:g} ms")
+    print(
+        f"  peer         a bare process sleeping to the same deadlines: p50 {bare['p50']:.2f}   "
+        f"p99 {bare['p99']:.2f}   max {bare['max']:.2f} ms, {bare['blocks_over_10ms']} blocks over {LAG_LIMIT_MS:g} ms"
+    )
     for spike in report["lag_spikes"]:
-        print(f"    spike at {spike['t_s']:.2f} s: {spike['lag_ms']:.1f} ms, steal in the 100 ms before it "
-              f"{spike['steal_ms_in_last_100ms']} ms")
-    print(f"  published    {report['published']} samples, {report['looper_rate_per_configured']:.3f} x the configured "
-          "rate")
+        print(
+            f"    spike at {spike['t_s']:.2f} s: {spike['lag_ms']:.1f} ms, steal in the 100 ms before it "
+            f"{spike['steal_ms_in_last_100ms']} ms"
+        )
+    print(
+        f"  published    {report['published']} samples, {report['looper_rate_per_configured']:.3f} x the configured "
+        "rate"
+    )
     print(f"  dropped      {report['dropped']} (drop fraction {report['drop_fraction']:.4f})")
     loss = report["subscriber_loss_fraction"]
-    print(f"  subscriber   {report['subscriber_looper_samples']} looper samples, loss fraction "
-          f"{'n/a' if loss is None else f'{loss:.4f}'}")
+    print(
+        f"  subscriber   {report['subscriber_looper_samples']} looper samples, loss fraction "
+        f"{'n/a' if loss is None else f'{loss:.4f}'}"
+    )
 
 
 if __name__ == "__main__":

@@ -10,6 +10,7 @@ run. All timed runs share a warm synthesis cache (warmed first); ``--cold`` also
 the pool on an empty cache, the cost of a fresh machine. The load average is printed because the machine
 may be shared.
 """
+
 import argparse
 import json
 import os
@@ -22,8 +23,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from services.cli import build_parser
-from services.regress.run import regress
+from services.cli import build_parser  # noqa: E402 - after the path insert above
+from services.regress.run import regress  # noqa: E402
 
 
 @contextmanager
@@ -46,15 +47,26 @@ def timed_regress(dirs: list[str], report: Path, *flags: str) -> dict:
         code = regress(args)
     wall = time.perf_counter() - t0
     summary = json.loads((report / "summary.json").read_text())
-    return {"wall_s": round(wall, 2), "batch_s": round(summary["timing_s"]["batch"], 2), "exit_code": code,
-            "executor": summary["executor"], "runs": summary["counts"]["runs"]}
+    return {
+        "wall_s": round(wall, 2),
+        "batch_s": round(summary["timing_s"]["batch"], 2),
+        "exit_code": code,
+        "executor": summary["executor"],
+        "runs": summary["counts"]["runs"],
+    }
 
 
 def cluster_run(dirs: list[str], report: Path, workers: int) -> dict:
     from distributed import LocalCluster
 
-    with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                      dashboard_address=None, silence_logs=40) as cluster:
+    with LocalCluster(
+        n_workers=workers,
+        threads_per_worker=1,
+        processes=True,
+        host="127.0.0.1",
+        dashboard_address=None,
+        silence_logs=40,
+    ) as cluster:
         return timed_regress(dirs, report, "--dask", cluster.scheduler_address)
 
 
@@ -81,7 +93,8 @@ def main(argv=None) -> None:
     figures["speedup_pool"] = round(base / figures["pool"]["wall_s"], 2)
     figures["speedup_cluster_2_workers"] = round(base / figures["cluster_2_workers"]["wall_s"], 2)
     figures["speedup_cluster_2_over_1_worker"] = round(
-        figures["cluster_1_worker"]["wall_s"] / figures["cluster_2_workers"]["wall_s"], 2)
+        figures["cluster_1_worker"]["wall_s"] / figures["cluster_2_workers"]["wall_s"], 2
+    )
     figures["loadavg_after"] = os.getloadavg()[0]
     if args.json:
         print(json.dumps(figures))
@@ -90,11 +103,16 @@ def main(argv=None) -> None:
     if args.cold:
         print(f"pool, cold synthesis cache   {cold['wall_s']:7.1f} s  ({cold['runs']} runs)")
     print(f"pool, 1 worker, warm cache    {base:7.1f} s")
-    print(f"pool, {cores} workers               {figures['pool']['wall_s']:7.1f} s  speed-up {figures['speedup_pool']:.2f}x")
+    print(
+        f"pool, {cores} workers               {figures['pool']['wall_s']:7.1f} s  "
+        f"speed-up {figures['speedup_pool']:.2f}x"
+    )
     print(f"LocalCluster, 1 worker        {figures['cluster_1_worker']['wall_s']:7.1f} s")
-    print(f"LocalCluster, 2 workers       {figures['cluster_2_workers']['wall_s']:7.1f} s  speed-up "
-          f"{figures['speedup_cluster_2_workers']:.2f}x over the 1-worker pool, "
-          f"{figures['speedup_cluster_2_over_1_worker']:.2f}x over the 1-worker cluster")
+    print(
+        f"LocalCluster, 2 workers       {figures['cluster_2_workers']['wall_s']:7.1f} s  speed-up "
+        f"{figures['speedup_cluster_2_workers']:.2f}x over the 1-worker pool, "
+        f"{figures['speedup_cluster_2_over_1_worker']:.2f}x over the 1-worker cluster"
+    )
 
 
 if __name__ == "__main__":

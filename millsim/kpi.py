@@ -5,6 +5,7 @@ window start after which both the angle and the tension stay inside a band of 2 
 (null if they are outside it at the end). The H-infinity index is Figure 7's
 ``sqrt(int |z|^2 dt / int |w|^2 dt)`` with ``z = C x + H u`` in the paper's units and ``w = (w_omega, w_xi)``.
 """
+
 import numpy as np
 
 from millsim.control.base import PAPER_C, PAPER_H
@@ -40,9 +41,17 @@ def penalty_and_disturbance(r: SimResult, j: int, window: np.ndarray):
     d_sigma = (r.sigma_pa[window, j] - r.sigma_ref_pa[window, j]) / MPA
     dt = np.diff(t, prepend=t[0]) if t.size else t
     # the integral states of eq (7), rebuilt from the recorded deviations
-    x = np.column_stack([np.cumsum(d_theta * dt), d_theta, r.omega_rad_s[window, j] / DEG, np.cumsum(d_sigma * dt),
-                         d_sigma, (r.torque_nm[window, j] - r.torque_ff_nm[window, j]) / KNM,
-                         (r.speed_m_s[window, j] - r.speed_ff_m_s[window, j]) / CM_S])
+    x = np.column_stack(
+        [
+            np.cumsum(d_theta * dt),
+            d_theta,
+            r.omega_rad_s[window, j] / DEG,
+            np.cumsum(d_sigma * dt),
+            d_sigma,
+            (r.torque_nm[window, j] - r.torque_ff_nm[window, j]) / KNM,
+            (r.speed_m_s[window, j] - r.speed_ff_m_s[window, j]) / CM_S,
+        ]
+    )
     u = (r.u0 + r.u1)[window, j]
     return x @ PAPER_C.T + u @ PAPER_H.T, r.w_paper[window, j]
 
@@ -65,12 +74,21 @@ def looper_kpis(r: SimResult, j: int, window: np.ndarray) -> dict:
     index = hinf_index_trace(t, z, w)
     t0 = t[0] if t.size else 0.0
     return {
-        "theta_rms_deg": _rms(d_theta), "theta_peak_deg": _peak(d_theta),
-        "sigma_rms_mpa": _rms(d_sigma), "sigma_peak_mpa": _peak(d_sigma),
-        "settling_time_s": settling_time_s(t, d_theta, d_sigma, SETTLING_BAND * r.theta_ref_rad[window, j] / DEG,
-                                           SETTLING_BAND * r.sigma_ref_pa[window, j] / MPA, t0),
+        "theta_rms_deg": _rms(d_theta),
+        "theta_peak_deg": _peak(d_theta),
+        "sigma_rms_mpa": _rms(d_sigma),
+        "sigma_peak_mpa": _peak(d_sigma),
+        "settling_time_s": settling_time_s(
+            t,
+            d_theta,
+            d_sigma,
+            SETTLING_BAND * r.theta_ref_rad[window, j] / DEG,
+            SETTLING_BAND * r.sigma_ref_pa[window, j] / MPA,
+            t0,
+        ),
         "hinf_index": float(index[-1]) if index.size and np.isfinite(index[-1]) else None,
-        "torque_effort_rms_knm": _rms(u[:, 0]), "speed_effort_rms_cm_s": _rms(u[:, 1]),
+        "torque_effort_rms_knm": _rms(u[:, 0]),
+        "speed_effort_rms_cm_s": _rms(u[:, 1]),
         "u1_rms": _rms(r.u1[window, j]),
     }
 
@@ -92,9 +110,12 @@ def run_kpis(r: SimResult, window_start_s: float) -> dict:
 
 def mean_kpis(reports: list[dict]) -> dict:
     """Mean of each KPI over several runs (seeds); a KPI that is null in any run stays null."""
+
     def mean(values):
         return None if any(v is None for v in values) else float(np.mean(values))
 
     first = reports[0]
-    return {group: {key: {k: mean([r[group][key][k] for r in reports]) for k in first[group][key]}
-                    for key in first[group]} for group in ("loopers", "stands")}
+    return {
+        group: {key: {k: mean([r[group][key][k] for r in reports]) for k in first[group][key]} for key in first[group]}
+        for group in ("loopers", "stands")
+    }

@@ -4,6 +4,7 @@ Stand ``i`` (0-based here, F1 = 0) rolls the strip from the exit gauge of stand 
 for F1) to ``exit_thickness_m[i]``. Looper ``j`` sits between stands ``j`` and ``j+1``, so a mill of ``n``
 stands has ``n-1`` loopers. The schedule module builds these from files; nothing here reads files.
 """
+
 from dataclasses import dataclass, field, replace
 
 import numpy as np

@@ -3,7 +3,8 @@
 ``run_scenario`` is the one function every executor calls (CLI, job pool, Dask, regression), so a run
 with the same scenario, schedule, controller set and seed gives the same result wherever it runs.
 """
-from typing import Callable, Mapping
+
+from collections.abc import Callable, Mapping
 
 import numpy as np
 
@@ -21,6 +22,7 @@ from millsim.sim.result import SimResult
 from millsim.units import CM_S, DEG, KNM, MPA
 
 BLOCK_PERIODS = 1000
+DEFAULT_OPTIONS = ControllerOptions()  # frozen, so one shared default is safe
 
 
 def build_mill(scenario: Scenario, schedule: Schedule) -> MillParams:
@@ -29,14 +31,18 @@ def build_mill(scenario: Scenario, schedule: Schedule) -> MillParams:
     return isolated_looper(p, scenario.looper) if scenario.looper is not None else p
 
 
-def design_looper(p: MillParams, number: int, name: str, options: ControllerOptions = ControllerOptions()) -> LooperController:
+def design_looper(
+    p: MillParams, number: int, name: str, options: ControllerOptions = DEFAULT_OPTIONS
+) -> LooperController:
     """Controller ``name`` for looper ``number``, synthesised at that looper's own trimmed operating point."""
     segment = isolated_looper(p, number)
     op = trim_mill(segment)
     return design_controller(name, looper_model(segment, op.x, op.u), options)
 
 
-def design_loopers(p: MillParams, controller_set: ControllerSet, options=ControllerOptions()) -> list[LooperController]:
+def design_loopers(
+    p: MillParams, controller_set: ControllerSet, options: ControllerOptions = DEFAULT_OPTIONS
+) -> list[LooperController]:
     return [design_looper(p, n, check_controller_name(controller_set.for_looper(n)), options) for n in p.looper_numbers]
 
 
@@ -65,8 +71,10 @@ def _next_coil(scenario: Scenario, p: MillParams, ev: CoilChange, coil_schedules
         raise ScenarioError(f"schedule '{ev.schedule}' was not given to run_scenario (coil_schedules)")
     nxt = build_mill(scenario, coil_schedules[ev.schedule])
     if nxt.stands.names != p.stands.names:
-        raise ScenarioError(f"schedule '{ev.schedule}' has stands {', '.join(nxt.stands.names)}, "
-                            f"this mill has {', '.join(p.stands.names)}")
+        raise ScenarioError(
+            f"schedule '{ev.schedule}' has stands {', '.join(nxt.stands.names)}, "
+            f"this mill has {', '.join(p.stands.names)}"
+        )
     return nxt
 
 
@@ -74,10 +82,15 @@ def _opt(value, scale):
     return None if value is None else value * scale
 
 
-def run_scenario(scenario: Scenario, schedule: Schedule, controller_set: ControllerSet, seed: int | None = None,
-                 options: ControllerOptions = ControllerOptions(),
-                 progress: Callable[[float], None] | None = None,
-                 coil_schedules: Mapping[str, Schedule] | None = None) -> SimResult:
+def run_scenario(
+    scenario: Scenario,
+    schedule: Schedule,
+    controller_set: ControllerSet,
+    seed: int | None = None,
+    options: ControllerOptions = DEFAULT_OPTIONS,
+    progress: Callable[[float], None] | None = None,
+    coil_schedules: Mapping[str, Schedule] | None = None,
+) -> SimResult:
     """Simulate one scenario under one controller set; divergence ends the run with its status, not an error.
 
     A coil-change event continues the run on ``coil_schedules[event.schedule]``: a new Simulation at that
@@ -110,11 +123,18 @@ def run_scenario(scenario: Scenario, schedule: Schedule, controller_set: Control
     return _assemble(sim, blocks, dists, log)
 
 
-def _start_coil(scenario: Scenario, p: MillParams, controller_set: ControllerSet, options: ControllerOptions,
-                seed: int, k0: int) -> tuple[Simulation, DisturbanceTable]:
+def _start_coil(
+    scenario: Scenario, p: MillParams, controller_set: ControllerSet, options: ControllerOptions, seed: int, k0: int
+) -> tuple[Simulation, DisturbanceTable]:
     """A Simulation of mill ``p`` at its trim whose clock starts at period ``k0``, and its disturbances."""
-    sim = Simulation(p, design_loopers(p, controller_set, options), period_s=scenario.control_period_s,
-                     substeps=scenario.substeps, cascade=scenario.speed_cascade, record_every=scenario.record_every)
+    sim = Simulation(
+        p,
+        design_loopers(p, controller_set, options),
+        period_s=scenario.control_period_s,
+        substeps=scenario.substeps,
+        cascade=scenario.speed_cascade,
+        record_every=scenario.record_every,
+    )
     sim.k = k0
     return sim, DisturbanceTable(scenario, p, sim.op, seed)
 
@@ -144,19 +164,34 @@ def _apply_event(sim: Simulation, ev, options) -> dict:
 
 def _assemble(sim: Simulation, blocks: list[Block], dists: list[np.ndarray], log: list[dict]) -> SimResult:
     lay, p = sim.layout, sim.params
-    cat = lambda attr: np.concatenate([getattr(b, attr) for b in blocks]) if blocks else np.empty((0,))  # noqa: E731
+    cat = lambda attr: np.concatenate([getattr(b, attr) for b in blocks]) if blocks else np.empty((0,))
     x, u, d = cat("x"), cat("u"), np.concatenate(dists)
     w = np.stack([d[:, lay.w_omega] / KNM, d[:, lay.w_xi] / CM_S], axis=-1)
     status = STATUS_NAMES[sim.status]
     message = "" if status == "ok" else f"{status} at t = {sim.t_s:.3f} s"
     return SimResult(
-        t_s=cat("k") * sim.period_s, theta_rad=x[:, lay.theta], omega_rad_s=x[:, lay.omega], sigma_pa=x[:, lay.sigma],
-        torque_nm=x[:, lay.torque], speed_m_s=x[:, lay.speed], torque_ref_nm=u[:, lay.torque_ref],
-        speed_ref_m_s=u[:, lay.speed_ref], u0=cat("u0"), u1=cat("u1"), s=cat("s"), theta_ref_rad=cat("theta_ref"),
-        sigma_ref_pa=cat("sigma_ref"), speed_ff_m_s=cat("speed_ff"), torque_ff_nm=cat("torque_ff"), w_paper=w,
-        looper_numbers=p.looper_numbers, stand_names=p.stands.names,
+        t_s=cat("k") * sim.period_s,
+        theta_rad=x[:, lay.theta],
+        omega_rad_s=x[:, lay.omega],
+        sigma_pa=x[:, lay.sigma],
+        torque_nm=x[:, lay.torque],
+        speed_m_s=x[:, lay.speed],
+        torque_ref_nm=u[:, lay.torque_ref],
+        speed_ref_m_s=u[:, lay.speed_ref],
+        u0=cat("u0"),
+        u1=cat("u1"),
+        s=cat("s"),
+        theta_ref_rad=cat("theta_ref"),
+        sigma_ref_pa=cat("sigma_ref"),
+        speed_ff_m_s=cat("speed_ff"),
+        torque_ff_nm=cat("torque_ff"),
+        w_paper=w,
+        looper_numbers=p.looper_numbers,
+        stand_names=p.stands.names,
         controllers={n: c.name for n, c in zip(p.looper_numbers, sim.controllers)},
-        status=status, message=message, events=log,
+        status=status,
+        message=message,
+        events=log,
     )
 
 
@@ -164,8 +199,13 @@ def seeds_of(scenario: Scenario) -> list[int]:
     return list(scenario.seeds) if scenario.seeds else [scenario.seed]
 
 
-def compare_controllers(scenario: Scenario, schedule: Schedule, options: ControllerOptions = ControllerOptions(),
-                        keep_results: bool = False, coil_schedules: Mapping[str, Schedule] | None = None) -> dict:
+def compare_controllers(
+    scenario: Scenario,
+    schedule: Schedule,
+    options: ControllerOptions = DEFAULT_OPTIONS,
+    keep_results: bool = False,
+    coil_schedules: Mapping[str, Schedule] | None = None,
+) -> dict:
     """Every controller set of a scenario, KPIs averaged over its noise seeds: the ``simulate --json`` report.
 
     Peaks of a noisy run depend on the realisation; the mean over the listed seeds is what is compared.
@@ -173,8 +213,10 @@ def compare_controllers(scenario: Scenario, schedule: Schedule, options: Control
     report = {"scenario": scenario.name, "results": {}}
     runs = {}
     for cs in scenario.controller_sets():
-        results = [run_scenario(scenario, schedule, cs, seed, options, coil_schedules=coil_schedules)
-                   for seed in seeds_of(scenario)]
+        results = [
+            run_scenario(scenario, schedule, cs, seed, options, coil_schedules=coil_schedules)
+            for seed in seeds_of(scenario)
+        ]
         runs[cs.label] = results
         report["results"][cs.label] = _mean_report(results, scenario.window_start_s(), seeds_of(scenario))
     if keep_results:
@@ -187,6 +229,11 @@ def _mean_report(results: list[SimResult], window_start_s: float, seeds: list[in
 
     failed = [r for r in results if not r.ok]
     entry = mean_kpis([run_kpis(r, window_start_s) for r in results])
-    entry.update({"seeds": seeds, "status": "ok" if not failed else failed[0].status,
-                  "message": failed[0].message if failed else ""})
+    entry.update(
+        {
+            "seeds": seeds,
+            "status": "ok" if not failed else failed[0].status,
+            "message": failed[0].message if failed else "",
+        }
+    )
     return entry

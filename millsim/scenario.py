@@ -4,8 +4,9 @@ A disturbance drives one channel (its unit is in its name) on some loopers or st
 that starts at ``start_s``. Events happen at ``time_s``: setpoint steps, controller switches and
 faults. Noise is seeded per channel from the scenario seed, so a run is reproducible wherever it runs.
 """
+
 from pathlib import Path
-from typing import Annotated, Literal, Optional, Union
+from typing import Annotated, Literal
 
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
@@ -76,14 +77,15 @@ class SkidMarks(_Model):
     width_s: Positive
 
 
-Signal = Annotated[Union[Constant, Sine, Noise, Ramp, Eccentricity, SkidMarks], Field(discriminator="kind")]
+Signal = Annotated[Constant | Sine | Noise | Ramp | Eccentricity | SkidMarks, Field(discriminator="kind")]
 
 
 class Disturbance(_Model):
-    channel: Literal["w_omega_knm", "w_xi_cm_s", "e_t_knm", "e_v_cm_s", "exit_thickness_mm",
-                     "deformation_resistance_mpa"]
-    loopers: Union[Literal["all"], list[int], None] = None
-    stands: Union[Literal["all"], list[str], None] = None
+    channel: Literal[
+        "w_omega_knm", "w_xi_cm_s", "e_t_knm", "e_v_cm_s", "exit_thickness_mm", "deformation_resistance_mpa"
+    ]
+    loopers: Literal["all"] | list[int] | None = None
+    stands: Literal["all"] | list[str] | None = None
     start_s: float = Field(0.0, ge=0)
     signal: Signal
 
@@ -100,8 +102,8 @@ class SetpointEvent(_Model):
     kind: Literal["setpoint"]
     time_s: float = Field(ge=0)
     looper: int
-    theta_deg: Optional[float] = None
-    sigma_mpa: Optional[float] = None
+    theta_deg: float | None = None
+    sigma_mpa: float | None = None
 
 
 class ControllerEvent(_Model):
@@ -146,8 +148,10 @@ class CoilChange(_Model):
     schedule: str
 
 
-Event = Annotated[Union[SetpointEvent, ControllerEvent, AngleSensorLoss, TensionMeterBias, AsrSaturation,
-                        CascadeEvent, CoilChange], Field(discriminator="kind")]
+Event = Annotated[
+    SetpointEvent | ControllerEvent | AngleSensorLoss | TensionMeterBias | AsrSaturation | CascadeEvent | CoilChange,
+    Field(discriminator="kind"),
+]
 
 
 class ControllerSet(_Model):
@@ -165,16 +169,16 @@ class Scenario(_Model):
     name: str
     description: str = ""
     schedule: str
-    looper: Optional[int] = None  # the paper's isolated single-looper plant around this looper
+    looper: int | None = None  # the paper's isolated single-looper plant around this looper
     duration_s: Positive
     control_period_s: Positive = 0.001
     substeps: int = Field(1, ge=1, le=100)
     record_every: int = Field(1, ge=1)
     seed: int = 0
-    seeds: Optional[list[int]] = None
+    seeds: list[int] | None = None
     speed_cascade: bool = False
-    kpi_window_start_s: Optional[float] = Field(None, ge=0)
-    controllers: list[Union[str, ControllerSet]] = Field(min_length=1)
+    kpi_window_start_s: float | None = Field(None, ge=0)
+    controllers: list[str | ControllerSet] = Field(min_length=1)
     disturbances: list[Disturbance] = []
     events: list[Event] = []
 
@@ -226,9 +230,12 @@ def load_coil_schedules(scenario: Scenario, scenario_path: Path | None, schedule
     schedule would be (``resolve_schedule_path``)."""
     from millsim.schedule import load_schedule
 
-    return {name: load_schedule(resolve_schedule_path(scenario.model_copy(update={"schedule": name}), scenario_path,
-                                                      schedules_dir))
-            for name in scenario.coil_change_schedules()}
+    return {
+        name: load_schedule(
+            resolve_schedule_path(scenario.model_copy(update={"schedule": name}), scenario_path, schedules_dir)
+        )
+        for name in scenario.coil_change_schedules()
+    }
 
 
 def resolve_schedule_path(scenario: Scenario, scenario_path: Path | None, schedules_dir: Path | None = None) -> Path:

@@ -5,10 +5,11 @@ are merged under every stand and looper entry, so a file only spells out what di
 not in the file: they come from the trim of the whole mill. Every refusal is one line naming the stand
 or looper, the field and the reason.
 """
+
 import hashlib
 import json
 from pathlib import Path
-from typing import Annotated, Any, Optional
+from typing import Annotated, Any
 
 import numpy as np
 import yaml
@@ -41,8 +42,8 @@ class Stand(_Model):
     name: str
     exit_thickness_mm: Positive
     work_roll_radius_m: Positive
-    deformation_resistance_mpa: Optional[Positive] = None
-    temperature_c: Optional[Annotated[float, Field(gt=600, lt=1300)]] = None
+    deformation_resistance_mpa: Positive | None = None
+    temperature_c: Annotated[float, Field(gt=600, lt=1300)] | None = None
     asr_time_constant_s: Positive = 0.04
     max_roll_speed_m_s: Positive = 25.0
 
@@ -87,7 +88,7 @@ class Schedule(_Model):
     exit_tension_mpa: NonNegative = 0.0
     stands: list[Stand] = Field(min_length=2)
     loopers: list[Looper]
-    paper_operating_point: Optional[PaperOperatingPoint] = None
+    paper_operating_point: PaperOperatingPoint | None = None
 
     @model_validator(mode="after")
     def _consistent(self):
@@ -100,12 +101,16 @@ def _check_gauges(s: Schedule) -> None:
     entry = s.strip.entry_thickness_mm
     for stand in s.stands:
         if stand.exit_thickness_mm >= entry:
-            raise ValueError(f"stand {stand.name}: exit_thickness_mm={stand.exit_thickness_mm:g} is not thinner "
-                             f"than its entry {entry:g} mm")
+            raise ValueError(
+                f"stand {stand.name}: exit_thickness_mm={stand.exit_thickness_mm:g} is not thinner "
+                f"than its entry {entry:g} mm"
+            )
         reduction = 1.0 - stand.exit_thickness_mm / entry
         if reduction > MAX_REDUCTION:
-            raise ValueError(f"stand {stand.name}: exit_thickness_mm={stand.exit_thickness_mm:g} is a reduction of "
-                             f"{100 * reduction:.1f} %, above the {100 * MAX_REDUCTION:.0f} % limit")
+            raise ValueError(
+                f"stand {stand.name}: exit_thickness_mm={stand.exit_thickness_mm:g} is a reduction of "
+                f"{100 * reduction:.1f} %, above the {100 * MAX_REDUCTION:.0f} % limit"
+            )
         entry = stand.exit_thickness_mm
 
 
@@ -114,11 +119,15 @@ def _check_loopers(s: Schedule) -> None:
         raise ValueError(f"loopers: {len(s.loopers)} given, a mill of {len(s.stands)} stands needs {len(s.stands) - 1}")
     for number, lp in enumerate(s.loopers, start=1):
         if not lp.theta_min_deg < lp.theta_ref_deg < lp.theta_max_deg:
-            raise ValueError(f"looper {number}: theta_ref_deg={lp.theta_ref_deg:g} is outside its angle range "
-                             f"({lp.theta_min_deg:g}, {lp.theta_max_deg:g}) deg")
+            raise ValueError(
+                f"looper {number}: theta_ref_deg={lp.theta_ref_deg:g} is outside its angle range "
+                f"({lp.theta_min_deg:g}, {lp.theta_max_deg:g}) deg"
+            )
         if lp.arm_length_m >= lp.downstream_distance_m:
-            raise ValueError(f"looper {number}: arm_length_m={lp.arm_length_m:g} reaches past the downstream stand "
-                             f"(downstream_distance_m={lp.downstream_distance_m:g})")
+            raise ValueError(
+                f"looper {number}: arm_length_m={lp.arm_length_m:g} reaches past the downstream stand "
+                f"(downstream_distance_m={lp.downstream_distance_m:g})"
+            )
 
 
 def _merge_defaults(doc: dict) -> dict:
@@ -181,18 +190,38 @@ def to_params(s: Schedule) -> MillParams:
     """SI parameters of the whole mill; runs the trim once so mass-flow problems surface here."""
     from millsim.physics.trim import trim_mill  # trim depends on params only; imported late to keep layers flat
 
-    col = lambda seq, attr, scale=1.0: np.array([getattr(e, attr) * scale for e in seq])  # noqa: E731
+    col = lambda seq, attr, scale=1.0: np.array([getattr(e, attr) * scale for e in seq])
     st, lp = s.stands, s.loopers
     params = MillParams(
-        strip=StripParams(s.strip.entry_thickness_mm * MM, s.strip.width_mm * MM, s.strip.youngs_modulus_mpa * MPA,
-                          s.strip.density_kg_m3),
-        stands=StandParams(tuple(e.name for e in st), col(st, "exit_thickness_mm", MM), col(st, "work_roll_radius_m"),
-                           _stand_resistances_pa(s), col(st, "asr_time_constant_s"), col(st, "max_roll_speed_m_s")),
+        strip=StripParams(
+            s.strip.entry_thickness_mm * MM,
+            s.strip.width_mm * MM,
+            s.strip.youngs_modulus_mpa * MPA,
+            s.strip.density_kg_m3,
+        ),
+        stands=StandParams(
+            tuple(e.name for e in st),
+            col(st, "exit_thickness_mm", MM),
+            col(st, "work_roll_radius_m"),
+            _stand_resistances_pa(s),
+            col(st, "asr_time_constant_s"),
+            col(st, "max_roll_speed_m_s"),
+        ),
         loopers=LooperParams(
-            col(lp, "arm_length_m"), col(lp, "roll_radius_m"), col(lp, "pivot_depth_m"), col(lp, "upstream_distance_m"),
-            col(lp, "downstream_distance_m"), col(lp, "mass_kg"), col(lp, "cog_distance_m"), col(lp, "inertia_kg_m2"),
-            col(lp, "atr_time_constant_s"), col(lp, "theta_ref_deg", DEG), col(lp, "sigma_ref_mpa", MPA),
-            col(lp, "theta_min_deg", DEG), col(lp, "theta_max_deg", DEG)),
+            col(lp, "arm_length_m"),
+            col(lp, "roll_radius_m"),
+            col(lp, "pivot_depth_m"),
+            col(lp, "upstream_distance_m"),
+            col(lp, "downstream_distance_m"),
+            col(lp, "mass_kg"),
+            col(lp, "cog_distance_m"),
+            col(lp, "inertia_kg_m2"),
+            col(lp, "atr_time_constant_s"),
+            col(lp, "theta_ref_deg", DEG),
+            col(lp, "sigma_ref_mpa", MPA),
+            col(lp, "theta_min_deg", DEG),
+            col(lp, "theta_max_deg", DEG),
+        ),
         exit_speed_m_s=s.exit_speed_m_s,
         entry_tension_pa=s.entry_tension_mpa * MPA,
         exit_tension_pa=s.exit_tension_mpa * MPA,
@@ -206,6 +235,8 @@ def _check_geometry(p: MillParams) -> None:
     lift = roll_lift_m(p.loopers.theta_ref_rad, p.loopers)
     for number, lift_m, theta in zip(p.looper_numbers, lift, p.loopers.theta_ref_rad):
         if lift_m <= 0.0:
-            raise ScheduleError(f"looper {number}: geometry cannot touch the strip: at theta_ref_deg={theta / DEG:g} "
-                                f"the roll is {-lift_m * 1000:.1f} mm below the pass line "
-                                "(arm_length_m, roll_radius_m, pivot_depth_m)")
+            raise ScheduleError(
+                f"looper {number}: geometry cannot touch the strip: at theta_ref_deg={theta / DEG:g} "
+                f"the roll is {-lift_m * 1000:.1f} mm below the pass line "
+                "(arm_length_m, roll_radius_m, pivot_depth_m)"
+            )

@@ -1,4 +1,5 @@
 """Looper setpoint changes, checked the same way whichever path they came by (scenario, REST, Zenoh)."""
+
 import math
 
 from millsim.errors import MillsimError, SetpointError
@@ -11,11 +12,14 @@ from millsim.units import DEG, MPA
 MAX_TENSION_FRACTION = 0.3
 
 
-def apply_setpoint(p: MillParams, number: int, theta_rad: float | None = None, sigma_pa: float | None = None) -> MillParams:
+def apply_setpoint(
+    p: MillParams, number: int, theta_rad: float | None = None, sigma_pa: float | None = None
+) -> MillParams:
     """Params with looper ``number``'s references changed, or a one-line SetpointError naming the field."""
     if number not in p.looper_numbers:
-        raise SetpointError(f"looper: {number} is not a looper of this mill "
-                            f"({p.looper_numbers[0]}..{p.looper_numbers[-1]})")
+        raise SetpointError(
+            f"looper: {number} is not a looper of this mill ({p.looper_numbers[0]}..{p.looper_numbers[-1]})"
+        )
     j = number - p.first_looper
     lp = p.loopers
     theta = lp.theta_ref_rad.copy()
@@ -35,8 +39,10 @@ def apply_setpoint(p: MillParams, number: int, theta_rad: float | None = None, s
 def _checked_theta(p: MillParams, j: int, number: int, theta_rad: float) -> float:
     lo, hi = p.loopers.theta_min_rad[j], p.loopers.theta_max_rad[j]
     if not (math.isfinite(theta_rad) and lo < theta_rad < hi):
-        raise SetpointError(f"looper {number}: theta_deg={theta_rad / DEG:g} is outside its angle range "
-                            f"({lo / DEG:g}, {hi / DEG:g}) deg")
+        raise SetpointError(
+            f"looper {number}: theta_deg={theta_rad / DEG:g} is outside its angle range "
+            f"({lo / DEG:g}, {hi / DEG:g}) deg"
+        )
     trial = p.loopers.theta_ref_rad.copy()
     trial[j] = theta_rad
     if roll_lift_m(trial, p.loopers)[j] <= 0.0:
@@ -47,6 +53,8 @@ def _checked_theta(p: MillParams, j: int, number: int, theta_rad: float) -> floa
 def _checked_sigma(p: MillParams, j: int, number: int, sigma_pa: float) -> float:
     limit = MAX_TENSION_FRACTION * p.stands.deformation_resistance_pa[j + 1]
     if not (math.isfinite(sigma_pa) and 0.0 < sigma_pa <= limit):
-        raise SetpointError(f"looper {number}: sigma_mpa={sigma_pa / MPA:g} is outside (0, {limit / MPA:.4g}] MPa "
-                            f"({MAX_TENSION_FRACTION:g} of the downstream stand's deformation resistance)")
+        raise SetpointError(
+            f"looper {number}: sigma_mpa={sigma_pa / MPA:g} is outside (0, {limit / MPA:.4g}] MPa "
+            f"({MAX_TENSION_FRACTION:g} of the downstream stand's deformation resistance)"
+        )
     return sigma_pa

@@ -5,8 +5,9 @@
 generator seeded by ``(seed, disturbance index, target index)``, so any block is the same whichever
 order or process asks for it.
 """
+
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 
@@ -18,8 +19,14 @@ from millsim.scenario import LOOPER_CHANNELS, Disturbance, Scenario
 from millsim.units import CM_S, KNM, MM, MPA
 
 SAME_ON_EVERY_TARGET = ("constant", "sine", "ramp")  # the others depend on the stand or draw their own noise
-SI_PER_CHANNEL_UNIT = {"w_omega_knm": KNM, "w_xi_cm_s": CM_S, "e_t_knm": KNM, "e_v_cm_s": CM_S,
-                       "exit_thickness_mm": MM, "deformation_resistance_mpa": MPA}
+SI_PER_CHANNEL_UNIT = {
+    "w_omega_knm": KNM,
+    "w_xi_cm_s": CM_S,
+    "e_t_knm": KNM,
+    "e_v_cm_s": CM_S,
+    "exit_thickness_mm": MM,
+    "deformation_resistance_mpa": MPA,
+}
 
 
 @dataclass(frozen=True)
@@ -35,8 +42,11 @@ class DisturbanceTable:
     def __init__(self, scenario: Scenario, p: MillParams, op: OperatingPoint, seed: int):
         self.layout = layout_of(p)
         self.period_s = scenario.control_period_s
-        self.channels = [ch for i, dist in enumerate(scenario.disturbances)
-                         for ch in _compile(i, dist, scenario, p, op, self.layout, seed)]
+        self.channels = [
+            ch
+            for i, dist in enumerate(scenario.disturbances)
+            for ch in _compile(i, dist, scenario, p, op, self.layout, seed)
+        ]
 
     def block(self, k0: int, k1: int) -> np.ndarray:
         t = np.arange(k0, k1) * self.period_s
@@ -55,21 +65,29 @@ def _targets(index: int, dist: Disturbance, p: MillParams) -> list[int]:
         chosen = names if dist.stands == "all" else dist.stands
         for name in chosen:
             if name not in names:
-                raise ScenarioError(f"disturbances.{index}.stands: {name} is not a stand of this mill ({', '.join(names)})")
+                raise ScenarioError(
+                    f"disturbances.{index}.stands: {name} is not a stand of this mill ({', '.join(names)})"
+                )
         return [names.index(n) for n in chosen]
     numbers = list(p.looper_numbers)
     chosen = numbers if dist.loopers == "all" else dist.loopers
     for number in chosen:
         if number not in numbers:
-            raise ScenarioError(f"disturbances.{index}.loopers: {number} is not a looper of this mill "
-                                f"({numbers[0]}..{numbers[-1]})")
+            raise ScenarioError(
+                f"disturbances.{index}.loopers: {number} is not a looper of this mill ({numbers[0]}..{numbers[-1]})"
+            )
     return [numbers.index(n) for n in chosen]
 
 
 def _column(layout: Layout, channel: str, target: int) -> int:
-    block = {"w_omega_knm": layout.w_omega, "w_xi_cm_s": layout.w_xi, "e_t_knm": layout.e_t,
-             "e_v_cm_s": layout.e_v, "exit_thickness_mm": layout.delta_h,
-             "deformation_resistance_mpa": layout.delta_k}[channel]
+    block = {
+        "w_omega_knm": layout.w_omega,
+        "w_xi_cm_s": layout.w_xi,
+        "e_t_knm": layout.e_t,
+        "e_v_cm_s": layout.e_v,
+        "exit_thickness_mm": layout.delta_h,
+        "deformation_resistance_mpa": layout.delta_k,
+    }[channel]
     return block.start + target
 
 
@@ -82,8 +100,13 @@ def _compile(index, dist, scenario, p, op, layout, seed) -> list[_Channel]:
     channels = []
     for group in groups:
         fn = _signal(dist, group[0], scenario, p, op, np.random.default_rng([seed, index, group[0]]))
-        channels.append(_Channel([_column(layout, dist.channel, target) for target in group], dist.start_s,
-                                 lambda tau, fn=fn, scale=scale: scale * fn(tau)))
+        channels.append(
+            _Channel(
+                [_column(layout, dist.channel, target) for target in group],
+                dist.start_s,
+                lambda tau, fn=fn, scale=scale: scale * fn(tau),
+            )
+        )
     return channels
 
 

@@ -5,6 +5,7 @@ cm/s; ``PAPER_STATE_SI_PER_UNIT`` and ``PAPER_INPUT_SI_PER_UNIT`` give the SI va
 unit for each entry of the augmented state ``[q, theta, omega, p, sigma, T_u, V_R]`` and of the input
 ``[T_u_ref, V_R_ref]``.
 """
+
 import math
 
 import numpy as np

@@ -1,4 +1,5 @@
 """One-line descriptions of pydantic validation errors, shared by schedules, scenarios and the API."""
+
 from typing import Any
 
 from pydantic import ValidationError

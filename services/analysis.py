@@ -1,4 +1,5 @@
 """What the analysis commands compute, as JSON-ready dicts; the CLI and the REST API both call these."""
+
 from pathlib import Path
 
 import numpy as np
@@ -44,9 +45,16 @@ def synthesis_report(schedule_path, looper: int, at: str = "auto", controller: s
     c = design_controller(controller, model)
     poles = np.linalg.eigvals(model.A + model.B @ c.K)
     poles = poles[np.lexsort((poles.imag, poles.real))]
-    return {"controller": c.name, "looper": looper, "operating_point": point, "gamma_opt": c.gamma_opt,
-            "gamma": c.gamma, "K": c.K.tolist(), "poles": [[float(z.real), float(z.imag)] for z in poles],
-            "units": {"K": "rows (T_u_ref kN*m, V_R_ref cm/s) per state in the paper's units"}}
+    return {
+        "controller": c.name,
+        "looper": looper,
+        "operating_point": point,
+        "gamma_opt": c.gamma_opt,
+        "gamma": c.gamma,
+        "K": c.K.tolist(),
+        "poles": [[float(z.real), float(z.imag)] for z in poles],
+        "units": {"K": "rows (T_u_ref kN*m, V_R_ref cm/s) per state in the paper's units"},
+    }
 
 
 def simulate_report(scenario_path, controllers: list[str] | None = None):
@@ -56,8 +64,9 @@ def simulate_report(scenario_path, controllers: list[str] | None = None):
     if controllers:
         scenario = scenario.model_copy(update={"controllers": list(controllers)})
     schedule = load_schedule(resolve_schedule_path(scenario, path))
-    report = compare_controllers(scenario, schedule, keep_results=True,
-                                 coil_schedules=load_coil_schedules(scenario, path))
+    report = compare_controllers(
+        scenario, schedule, keep_results=True, coil_schedules=load_coil_schedules(scenario, path)
+    )
     runs = {label: results[0] for label, results in report.pop("_runs").items()}
     return report, runs
 
@@ -68,16 +77,28 @@ def trim_table_rows(schedule_path):
     p = to_params(schedule)
     op = trim_mill(p)
     entry = entry_thickness_per_stand(p)
-    stands = [{
-        "stand": name, "entry_thickness_mm": entry[i] / MM, "exit_thickness_mm": p.stands.exit_thickness_m[i] / MM,
-        "reduction_pct": 100 * (1 - p.stands.exit_thickness_m[i] / entry[i]),
-        "deformation_resistance_mpa": p.stands.deformation_resistance_pa[i] / MPA,
-        "roll_speed_m_s": op.roll_speed_m_s[i], "strip_exit_speed_m_s": op.strip_exit_speed_m_s[i],
-        "forward_slip": op.forward_slip[i], "backward_slip": op.backward_slip[i],
-    } for i, name in enumerate(p.stands.names)]
-    loopers = [{
-        "looper": n, "between": f"{p.stands.names[j]}-{p.stands.names[j + 1]}",
-        "theta_ref_deg": p.loopers.theta_ref_rad[j] / DEG, "sigma_ref_mpa": p.loopers.sigma_ref_pa[j] / MPA,
-        "torque_knm": op.torque_nm[j] / KNM,
-    } for j, n in enumerate(p.looper_numbers)]
+    stands = [
+        {
+            "stand": name,
+            "entry_thickness_mm": entry[i] / MM,
+            "exit_thickness_mm": p.stands.exit_thickness_m[i] / MM,
+            "reduction_pct": 100 * (1 - p.stands.exit_thickness_m[i] / entry[i]),
+            "deformation_resistance_mpa": p.stands.deformation_resistance_pa[i] / MPA,
+            "roll_speed_m_s": op.roll_speed_m_s[i],
+            "strip_exit_speed_m_s": op.strip_exit_speed_m_s[i],
+            "forward_slip": op.forward_slip[i],
+            "backward_slip": op.backward_slip[i],
+        }
+        for i, name in enumerate(p.stands.names)
+    ]
+    loopers = [
+        {
+            "looper": n,
+            "between": f"{p.stands.names[j]}-{p.stands.names[j + 1]}",
+            "theta_ref_deg": p.loopers.theta_ref_rad[j] / DEG,
+            "sigma_ref_mpa": p.loopers.sigma_ref_pa[j] / MPA,
+            "torque_knm": op.torque_nm[j] / KNM,
+        }
+        for j, n in enumerate(p.looper_numbers)
+    ]
     return schedule.name, stands, loopers

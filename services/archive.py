@@ -52,8 +52,13 @@ DEFAULT_CHUNK_SIZE = 256 * 1024
 # What a file cut mid-record raises from inside the mcap reader: short reads surface as
 # EndOfFile (McapError) or struct.error, a short chunk as a zstd or CRC (ValueError) error.
 _TRUNCATION_ERRORS = (McapError, struct.error, ValueError, zstandard.ZstdError)
-_MEDIA_TYPES = {".yaml": "application/yaml", ".yml": "application/yaml", ".json": "application/json",
-                ".txt": "text/plain", ".csv": "text/csv"}
+_MEDIA_TYPES = {
+    ".yaml": "application/yaml",
+    ".yml": "application/yaml",
+    ".json": "application/json",
+    ".txt": "text/plain",
+    ".csv": "text/csv",
+}
 
 
 class ArchiveError(MillsimError):
@@ -62,57 +67,74 @@ class ArchiveError(MillsimError):
 
 # -- schemas -----------------------------------------------------------------------------------
 
+
 def _num(description: str) -> dict[str, str]:
     return {"type": "number", "description": description}
 
 
 def _pair(description: str) -> dict[str, Any]:
-    return {"type": "array", "items": {"type": "number"}, "minItems": 2, "maxItems": 2,
-            "description": description}
+    return {"type": "array", "items": {"type": "number"}, "minItems": 2, "maxItems": 2, "description": description}
 
 
 def _object_schema(title: str, properties: dict[str, Any]) -> dict[str, Any]:
-    return {"$schema": "https://json-schema.org/draft/2020-12/schema", "title": title,
-            "type": "object", "properties": properties}
+    return {
+        "$schema": "https://json-schema.org/draft/2020-12/schema",
+        "title": title,
+        "type": "object",
+        "properties": properties,
+    }
 
 
 _SEQ = {"type": "integer", "description": "sample counter of the publisher"}
 _T = _num("simulated time, s")
 
 SCHEMAS: dict[str, dict[str, Any]] = {
-    "looper_telemetry": _object_schema("millsim.LooperTelemetry", {
-        "t": _T,
-        "theta_deg": _num("looper angle, deg"),
-        "omega_deg_s": _num("looper angular speed, deg/s"),
-        "sigma_mpa": _num("inter-stand strip tension stress, MPa"),
-        "torque_knm": _num("looper motor torque, kN m"),
-        "speed_m_s": _num("upstream stand speed, m/s"),
-        "theta_ref_deg": _num("angle setpoint, deg"),
-        "sigma_ref_mpa": _num("tension setpoint, MPa"),
-        "u0": _pair("control input, first part (2 components)"),
-        "u1": _pair("control input, second part (2 components)"),
-        "s": _pair("sliding variables (2 components)"),
-        "controller": {"type": "string", "description": "active controller"},
-        "seq": _SEQ,
-    }),
-    "stand_telemetry": _object_schema("millsim.StandTelemetry", {
-        "t": _T,
-        "speed_m_s": _num("roll peripheral speed, m/s"),
-        "speed_ref_m_s": _num("roll speed reference, m/s"),
-        "exit_thickness_mm": _num("strip exit thickness, mm"),
-        "forward_slip": _num("forward slip, 1"),
-        "seq": _SEQ,
-    }),
-    "event": {**_object_schema("millsim.Event", {
-        "t": _T,
-        "kind": {"type": "string", "enum": list(keys.EVENT_KINDS)},
-        "detail": {"type": "string"},
-    }), "additionalProperties": True},
+    "looper_telemetry": _object_schema(
+        "millsim.LooperTelemetry",
+        {
+            "t": _T,
+            "theta_deg": _num("looper angle, deg"),
+            "omega_deg_s": _num("looper angular speed, deg/s"),
+            "sigma_mpa": _num("inter-stand strip tension stress, MPa"),
+            "torque_knm": _num("looper motor torque, kN m"),
+            "speed_m_s": _num("upstream stand speed, m/s"),
+            "theta_ref_deg": _num("angle setpoint, deg"),
+            "sigma_ref_mpa": _num("tension setpoint, MPa"),
+            "u0": _pair("control input, first part (2 components)"),
+            "u1": _pair("control input, second part (2 components)"),
+            "s": _pair("sliding variables (2 components)"),
+            "controller": {"type": "string", "description": "active controller"},
+            "seq": _SEQ,
+        },
+    ),
+    "stand_telemetry": _object_schema(
+        "millsim.StandTelemetry",
+        {
+            "t": _T,
+            "speed_m_s": _num("roll peripheral speed, m/s"),
+            "speed_ref_m_s": _num("roll speed reference, m/s"),
+            "exit_thickness_mm": _num("strip exit thickness, mm"),
+            "forward_slip": _num("forward slip, 1"),
+            "seq": _SEQ,
+        },
+    ),
+    "event": {
+        **_object_schema(
+            "millsim.Event",
+            {
+                "t": _T,
+                "kind": {"type": "string", "enum": list(keys.EVENT_KINDS)},
+                "detail": {"type": "string"},
+            },
+        ),
+        "additionalProperties": True,
+    },
 }
 KINDS = tuple(SCHEMAS)
 
 
 # -- writer ------------------------------------------------------------------------------------
+
 
 @dataclass(frozen=True)
 class _MessageItem:
@@ -170,10 +192,17 @@ class ArchiveWriter:
         Wall time after which a partial chunk is finished and flushed to the OS.
     """
 
-    def __init__(self, path: str | os.PathLike[str], *, metadata: dict[str, str] | None = None,
-                 attachments: dict[str, bytes] | None = None, queue_size: int = 100_000,
-                 block_when_full: bool = True, chunk_size: int = DEFAULT_CHUNK_SIZE,
-                 flush_interval_s: float = 1.0) -> None:
+    def __init__(
+        self,
+        path: str | os.PathLike[str],
+        *,
+        metadata: dict[str, str] | None = None,
+        attachments: dict[str, bytes] | None = None,
+        queue_size: int = 100_000,
+        block_when_full: bool = True,
+        chunk_size: int = DEFAULT_CHUNK_SIZE,
+        flush_interval_s: float = 1.0,
+    ) -> None:
         self.path = Path(path)
         self._queue: queue.Queue[Any] = queue.Queue(maxsize=queue_size)
         self._block_when_full = block_when_full
@@ -185,7 +214,7 @@ class ArchiveWriter:
         self._closed = False
         meta = _check_metadata(METADATA_NAME, metadata or {})
         # Opened here so a bad path fails in the caller, not later in the thread.
-        self._stream: IO[bytes] = open(self.path, "wb")
+        self._stream: IO[bytes] = open(self.path, "wb")  # noqa: SIM115 - the writer thread owns and closes it
         try:
             self._writer = Writer(self._stream, chunk_size=chunk_size, compression=CompressionType.ZSTD)
             self._writer.start(profile="", library=LIBRARY)
@@ -201,8 +230,9 @@ class ArchiveWriter:
         now_ns = time.time_ns()
         for name, data in attachments.items():
             media_type = _MEDIA_TYPES.get(Path(name).suffix.lower(), "application/octet-stream")
-            self._writer.add_attachment(create_time=now_ns, log_time=0, name=name,
-                                        media_type=media_type, data=bytes(data))
+            self._writer.add_attachment(
+                create_time=now_ns, log_time=0, name=name, media_type=media_type, data=bytes(data)
+            )
         self._stream.flush()
 
     # -- caller side ---------------------------------------------------------------------------
@@ -227,8 +257,7 @@ class ArchiveWriter:
     def stats(self) -> dict[str, int]:
         """Counters: messages written to the file, dropped, and waiting in the queue."""
         with self._lock:
-            return {"written": self._written, "dropped": self._dropped,
-                    "queue_depth": self._queue.qsize()}
+            return {"written": self._written, "dropped": self._dropped, "queue_depth": self._queue.qsize()}
 
     def _enqueue(self, item: Any, always_block: bool = False) -> bool:
         self._raise_if_unusable()
@@ -284,8 +313,13 @@ class ArchiveWriter:
             self._writer.add_metadata(item.name, item.data)
             return
         channel_id, sequence = registry.next(item.topic, item.kind)
-        self._writer.add_message(channel_id=channel_id, log_time=item.log_time_ns, data=item.data,
-                                 publish_time=item.log_time_ns, sequence=sequence)
+        self._writer.add_message(
+            channel_id=channel_id,
+            log_time=item.log_time_ns,
+            data=item.data,
+            publish_time=item.log_time_ns,
+            sequence=sequence,
+        )
         with self._lock:
             self._written += 1
 
@@ -340,8 +374,8 @@ class _ChannelRegistry:
         channel_id = self._channel_ids.get(topic)
         if channel_id is None:
             channel_id = self._writer.register_channel(
-                topic=topic, message_encoding="json", schema_id=self._schema_id(kind),
-                metadata={"kind": kind})
+                topic=topic, message_encoding="json", schema_id=self._schema_id(kind), metadata={"kind": kind}
+            )
             self._channel_ids[topic] = channel_id
         sequence = self._sequences.get(channel_id, 0)
         self._sequences[channel_id] = sequence + 1
@@ -351,11 +385,13 @@ class _ChannelRegistry:
         if kind not in self._schema_ids:
             schema = SCHEMAS[kind]
             self._schema_ids[kind] = self._writer.register_schema(
-                name=schema["title"], encoding="jsonschema", data=json.dumps(schema).encode())
+                name=schema["title"], encoding="jsonschema", data=json.dumps(schema).encode()
+            )
         return self._schema_ids[kind]
 
 
 # -- reader ------------------------------------------------------------------------------------
+
 
 class ArchivedMessage(NamedTuple):
     """One message read back: unpacks as ``(topic, log_time_ns, payload)``."""
@@ -385,9 +421,17 @@ class ArchiveInfo:
 
     def to_json(self) -> dict:
         """The ``millsim archive info`` report."""
-        return {"path": str(self.path), "complete": self.complete, "channels": self.channels,
-                "message_count": self.message_count, "start_ns": self.start_ns, "end_ns": self.end_ns,
-                "duration_s": self.duration_s, "metadata": self.metadata, "attachments": self.attachments}
+        return {
+            "path": str(self.path),
+            "complete": self.complete,
+            "channels": self.channels,
+            "message_count": self.message_count,
+            "start_ns": self.start_ns,
+            "end_ns": self.end_ns,
+            "duration_s": self.duration_s,
+            "metadata": self.metadata,
+            "attachments": self.attachments,
+        }
 
 
 def is_complete(path: str | os.PathLike[str]) -> bool:
@@ -418,16 +462,38 @@ def _info_from_summary(path: Path) -> ArchiveInfo:
         metadata = {record.name: dict(record.metadata) for record in reader.iter_metadata()}
         attachments = [index.name for index in summary.attachment_indexes]
     has_messages = stats.message_count > 0
-    return _make_info(path, True, channels, stats.message_start_time if has_messages else None,
-                      stats.message_end_time if has_messages else None, metadata, attachments)
+    return _make_info(
+        path,
+        True,
+        channels,
+        stats.message_start_time if has_messages else None,
+        stats.message_end_time if has_messages else None,
+        metadata,
+        attachments,
+    )
 
 
-def _make_info(path: Path, complete: bool, channels: dict[str, int], start_ns: int | None,
-               end_ns: int | None, metadata: dict[str, dict[str, str]], attachments: list[str]) -> ArchiveInfo:
+def _make_info(
+    path: Path,
+    complete: bool,
+    channels: dict[str, int],
+    start_ns: int | None,
+    end_ns: int | None,
+    metadata: dict[str, dict[str, str]],
+    attachments: list[str],
+) -> ArchiveInfo:
     duration_s = (end_ns - start_ns) / 1e9 if start_ns is not None and end_ns is not None else 0.0
-    return ArchiveInfo(path=path, complete=complete, channels=channels,
-                       message_count=sum(channels.values()), start_ns=start_ns, end_ns=end_ns,
-                       duration_s=duration_s, metadata=metadata, attachments=attachments)
+    return ArchiveInfo(
+        path=path,
+        complete=complete,
+        channels=channels,
+        message_count=sum(channels.values()),
+        start_ns=start_ns,
+        end_ns=end_ns,
+        duration_s=duration_s,
+        metadata=metadata,
+        attachments=attachments,
+    )
 
 
 def _info_from_scan(path: Path) -> ArchiveInfo:
@@ -461,8 +527,9 @@ def _scan_records(path: Path) -> Iterator[Any]:
             except StopIteration:
                 return
             except _TRUNCATION_ERRORS as exc:
-                _log.info("archive %s ends in an incomplete record at byte %d: %s",
-                          path, stream.tell(), type(exc).__name__)
+                _log.info(
+                    "archive %s ends in an incomplete record at byte %d: %s", path, stream.tell(), type(exc).__name__
+                )
                 return
             yield record
 
@@ -479,7 +546,8 @@ def iter_messages(path: str | os.PathLike[str], topics: Iterable[str] | None = N
     if is_complete(path):
         with open(path, "rb") as stream:
             for _schema, channel, message in SeekingReader(stream).iter_messages(
-                    topics=None if wanted is None else sorted(wanted), log_time_order=False):
+                topics=None if wanted is None else sorted(wanted), log_time_order=False
+            ):
                 yield ArchivedMessage(channel.topic, message.log_time, codec.decode(message.data))
         return
     yield from _iter_scanned_messages(Path(path), wanted)
@@ -497,6 +565,7 @@ def _iter_scanned_messages(path: Path, wanted: set[str] | None) -> Iterator[Arch
 
 
 # -- CSV export --------------------------------------------------------------------------------
+
 
 def flatten(payload: dict[str, Any], prefix: str = "") -> dict[str, Any]:
     """Flatten nested JSON into columns: lists as ``u0_0, u0_1``, objects as ``a_b``.
@@ -537,10 +606,12 @@ def export_csv(path: str | os.PathLike[str], out_dir: str | os.PathLike[str]) ->
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths = {topic: out / csv_name(topic) for topic in columns}
-    files = {topic: open(p, "w", newline="", encoding="utf-8") for topic, p in paths.items()}
+    files = {topic: open(p, "w", newline="", encoding="utf-8") for topic, p in paths.items()}  # noqa: SIM115 - closed below
     try:
-        writers = {topic: csv.DictWriter(files[topic], fieldnames=["log_time_s", *cols], restval="")
-                   for topic, cols in columns.items()}
+        writers = {
+            topic: csv.DictWriter(files[topic], fieldnames=["log_time_s", *cols], restval="")
+            for topic, cols in columns.items()
+        }
         for writer in writers.values():
             writer.writeheader()
         for message in iter_messages(path):

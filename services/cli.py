@@ -1,4 +1,5 @@
 """The ``millsim`` command. Every refusal is one line on stderr and exit status 2, never a traceback."""
+
 import argparse
 import json
 import sys
@@ -93,8 +94,12 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("linearize", help="linear model in the paper's units (eq 21)")
     p.add_argument("schedule")
     p.add_argument("--looper", type=int, help="one looper's 7-state model; omit for the coupled mill")
-    p.add_argument("--at", choices=("auto", "printed", "trim"), default="auto",
-                   help="operating point: Table 2's printed speeds where the schedule has them (auto), or the trim")
+    p.add_argument(
+        "--at",
+        choices=("auto", "printed", "trim"),
+        default="auto",
+        help="operating point: Table 2's printed speeds where the schedule has them (auto), or the trim",
+    )
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_linearize)
 
@@ -140,9 +145,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--update-baselines", action="store_true")
     p.add_argument("--dask", metavar="tcp://HOST:8786")
     p.add_argument("--workers", type=int)
-    p.add_argument("--ismc-rho", type=float, metavar="RHO",
-                   help="override rho of every ismc-hinf design; 0 switches the sliding-mode term off, a deliberately "
-                        "worse controller that shows the suite catching a regression (baselines are not updated)")
+    p.add_argument(
+        "--ismc-rho",
+        type=float,
+        metavar="RHO",
+        help="override rho of every ismc-hinf design; 0 switches the sliding-mode term off, a deliberately "
+        "worse controller that shows the suite catching a regression (baselines are not updated)",
+    )
     p.set_defaults(func=cmd_regress)
     return parser
 

@@ -9,9 +9,11 @@ wait, ``submit`` refuses with ``QueueFull`` and a retry hint.
 
 Statuses: ``queued`` -> ``running`` (with ``progress`` 0..1) -> ``done`` | ``failed`` | ``cancelled``.
 """
+
 from __future__ import annotations
 
 import concurrent.futures as cf
+import contextlib
 import json
 import logging
 import math
@@ -21,10 +23,11 @@ import re
 import secrets
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any, Callable, Optional
+from typing import Any
 
 import numpy as np
 
@@ -39,8 +42,13 @@ MAX_ATTEMPTS = 3  # a run whose worker process dies is resubmitted, up to this m
 RUN_ID = re.compile(r"^[0-9a-f]{16}$")
 ARCHIVE_CHUNK = 2000  # result rows turned into messages at a time
 # scenario channels are named for what they move; the bus's event kinds are fewer
-EVENT_KINDS = {"setpoint": "setpoint_changed", "controller": "controller_switched", "angle-sensor-loss": "fault",
-               "tension-meter-bias": "fault", "asr-saturation": "fault"}
+EVENT_KINDS = {
+    "setpoint": "setpoint_changed",
+    "controller": "controller_switched",
+    "angle-sensor-loss": "fault",
+    "tension-meter-bias": "fault",
+    "asr-saturation": "fault",
+}
 
 
 class QueueFull(MillsimError):
@@ -60,6 +68,7 @@ class RunCancelled(Exception):
 
 
 # --- what a worker receives and returns ----------------------------------------------------------------
+
 
 @dataclass(frozen=True)
 class RunSpec:
@@ -81,7 +90,7 @@ class RunSpec:
 class RunOutcome:
     status: str  # done, failed or cancelled
     message: str = ""
-    kpis: Optional[dict] = None
+    kpis: dict | None = None
     channels: dict = field(default_factory=dict)  # archive topic -> message count
     wall_s: float = 0.0
 
@@ -158,8 +167,9 @@ def execute_run(spec: RunSpec) -> RunOutcome:
         kpis = _run_variants(spec, writer)
         writer.close()
         os.replace(part, spec.archive_path)
-        return RunOutcome("done", "", finite_or_none(kpis), _channel_counts(spec.archive_path),
-                          time.perf_counter() - started)
+        return RunOutcome(
+            "done", "", finite_or_none(kpis), _channel_counts(spec.archive_path), time.perf_counter() - started
+        )
     except RunCancelled:
         return _abandon(writer, part, RunOutcome("cancelled", "cancelled while running"))
     except (MillsimError, ArchiveError) as exc:
@@ -171,10 +181,8 @@ def execute_run(spec: RunSpec) -> RunOutcome:
 
 def _abandon(writer, part: Path, outcome: RunOutcome) -> RunOutcome:
     if writer is not None:
-        try:
+        with contextlib.suppress(MillsimError):
             writer.close()
-        except MillsimError:
-            pass
     part.unlink(missing_ok=True)
     return outcome
 
@@ -193,16 +201,27 @@ def _run_variants(spec: RunSpec, writer) -> dict:
         results = []
         for seed in seeds:
             # the simulation is most of a variant's time; archiving it is the rest
-            result = run_scenario(scenario, spec.schedule, cs, seed, coil_schedules=spec.coil_schedules,
-                                  progress=lambda f, i=done: _report_progress(spec, (i + 0.8 * f) / n_variants))
+            result = run_scenario(
+                scenario,
+                spec.schedule,
+                cs,
+                seed,
+                coil_schedules=spec.coil_schedules,
+                progress=lambda f, i=done: _report_progress(spec, (i + 0.8 * f) / n_variants),
+            )
             _archive_result(writer, spec, cs, seed, result)
             done += 1
             _report_progress(spec, done / n_variants)
             results.append(result)
         failed = [r for r in results if not r.ok]
         entry = mean_kpis([run_kpis(r, scenario.window_start_s()) for r in results])
-        entry.update({"seeds": seeds, "status": failed[0].status if failed else "ok",
-                      "message": failed[0].message if failed else ""})
+        entry.update(
+            {
+                "seeds": seeds,
+                "status": failed[0].status if failed else "ok",
+                "message": failed[0].message if failed else "",
+            }
+        )
         report["results"][cs.label] = entry
         _archive_controllers(writer, spec, cs)
     return report
@@ -220,15 +239,25 @@ def _open_run_archive(spec: RunSpec, path: Path):
 
     scenario = spec.scenario
     metadata = {
-        "kind": "batch-run", "run_id": spec.run_id, "mill": spec.mill,
-        "scenario": scenario.name, "scenario_json": json.dumps(scenario.model_dump(mode="json")),
-        "schedule": spec.schedule.name, "schedule_id": spec.schedule_id, "schedule_hash": schedule_hash(spec.schedule),
+        "kind": "batch-run",
+        "run_id": spec.run_id,
+        "mill": spec.mill,
+        "scenario": scenario.name,
+        "scenario_json": json.dumps(scenario.model_dump(mode="json")),
+        "schedule": spec.schedule.name,
+        "schedule_id": spec.schedule_id,
+        "schedule_hash": schedule_hash(spec.schedule),
         "controller_sets": json.dumps([cs.label for cs in scenario.controller_sets()]),
         "seed": json.dumps(scenario.seeds if scenario.seeds else scenario.seed),
-        "archive_rate_hz": repr(spec.archive_rate_hz), "versions": json.dumps(package_versions()),
+        "archive_rate_hz": repr(spec.archive_rate_hz),
+        "versions": json.dumps(package_versions()),
     }
-    return ArchiveWriter(path, metadata=metadata, attachments={"schedule.yaml": schedule_yaml(spec.schedule_document)},
-                         block_when_full=True)
+    return ArchiveWriter(
+        path,
+        metadata=metadata,
+        attachments={"schedule.yaml": schedule_yaml(spec.schedule_document)},
+        block_when_full=True,
+    )
 
 
 def _archive_controllers(writer, spec: RunSpec, cs) -> None:
@@ -237,8 +266,10 @@ def _archive_controllers(writer, spec: RunSpec, cs) -> None:
 
     p = build_mill(spec.scenario, spec.schedule)
     controllers = design_loopers(p, cs)  # cache hits: run_scenario designed the same ones
-    writer.add_metadata(f"millsim.controllers.{cs.label}",
-                        {f"looper{n}": json.dumps(c.summary()) for n, c in zip(p.looper_numbers, controllers)})
+    writer.add_metadata(
+        f"millsim.controllers.{cs.label}",
+        {f"looper{n}": json.dumps(c.summary()) for n, c in zip(p.looper_numbers, controllers)},
+    )
 
 
 def _archive_result(writer, spec: RunSpec, cs, seed: int, result) -> None:
@@ -253,8 +284,12 @@ def _archive_result(writer, spec: RunSpec, cs, seed: int, result) -> None:
     p = build_mill(scenario, spec.schedule)
     mill = variant_mill(spec.mill, cs.label, seed)
     events_key = keys.events(mill)
-    writer.write(events_key, "event", 0, {"t": 0.0, "kind": "schedule_loaded", "detail": spec.schedule.name,
-                                          "controller_set": cs.label, "seed": seed})
+    writer.write(
+        events_key,
+        "event",
+        0,
+        {"t": 0.0, "kind": "schedule_loaded", "detail": spec.schedule.name, "controller_set": cs.label, "seed": seed},
+    )
     stride = archive_stride(scenario, spec.archive_rate_hz)
     table = DisturbanceTable(scenario, p, trim_mill(p), seed)
     lay = table.layout
@@ -262,24 +297,31 @@ def _archive_result(writer, spec: RunSpec, cs, seed: int, result) -> None:
     controllers = [cs.for_looper(n) for n in p.looper_numbers]
     rows_all = np.arange(0, result.t_s.size, stride)
     for start in range(0, rows_all.size, ARCHIVE_CHUNK):
-        rows = rows_all[start:start + ARCHIVE_CHUNK]
+        rows = rows_all[start : start + ARCHIVE_CHUNK]
         k = np.rint(result.t_s[rows] / scenario.control_period_s).astype(np.int64)
         dist = table.block(int(k[0]), int(k[-1]) + 1)[k - k[0]]
-        samples = MillSamples.from_result(result, p, rows, k, scenario.control_period_s, dist[:, lay.delta_h],
-                                          dist[:, lay.delta_k])
+        samples = MillSamples.from_result(
+            result, p, rows, k, scenario.control_period_s, dist[:, lay.delta_h], dist[:, lay.delta_k]
+        )
         for message in telemetry_messages(samples, _controllers_at(result, controllers, k, scenario), tkeys):
             writer.write(message.key, message.kind, message.log_time_ns, message.payload)
     for event in result.events:
         kind = EVENT_KINDS.get(event["kind"])
         if kind is not None:
             detail = ", ".join(f"{k}={v}" for k, v in event.items() if k not in ("kind", "time_s", "t_s"))
-            writer.write(events_key, "event", round(event["t_s"] * 1e9),
-                         {"t": event["t_s"], "kind": kind, "detail": f"{event['kind']}: {detail}"})
+            writer.write(
+                events_key,
+                "event",
+                round(event["t_s"] * 1e9),
+                {"t": event["t_s"], "kind": kind, "detail": f"{event['kind']}: {detail}"},
+            )
     if not result.ok:
         t_end = float(result.t_s[-1]) if result.t_s.size else 0.0
         writer.write(events_key, "event", round(t_end * 1e9), {"t": t_end, "kind": "fault", "detail": result.message})
-    writer.add_metadata(f"millsim.events.{cs.label}.seed{seed}", {"events": json.dumps(result.events),
-                                                                 "status": result.status, "message": result.message})
+    writer.add_metadata(
+        f"millsim.events.{cs.label}.seed{seed}",
+        {"events": json.dumps(result.events), "status": result.status, "message": result.message},
+    )
 
 
 def _controllers_at(result, initial: list[str], k: np.ndarray, scenario) -> list[str]:
@@ -298,8 +340,10 @@ def archive_stride(scenario, archive_rate_hz: float) -> int:
     stride = 1.0 / (archive_rate_hz * record_period_s)
     whole = round(stride)
     if whole < 1 or abs(stride - whole) > 1e-6 * stride:
-        raise ScenarioError(f"archive_rate_hz={archive_rate_hz:g} must be {1 / record_period_s:g} Hz (the scenario's "
-                            "recording rate) divided by a whole number")
+        raise ScenarioError(
+            f"archive_rate_hz={archive_rate_hz:g} must be {1 / record_period_s:g} Hz (the scenario's "
+            "recording rate) divided by a whole number"
+        )
     return whole
 
 
@@ -311,6 +355,7 @@ def _channel_counts(path: str) -> dict[str, int]:
 
 # --- the server side -----------------------------------------------------------------------------------
 
+
 @dataclass
 class RunRecord:
     """What the server knows of a run; persisted as JSON next to the archive."""
@@ -321,10 +366,10 @@ class RunRecord:
     scenario: str
     request: dict  # scenario, schedule_document, schedule_id, archive_rate_hz: enough to run it again
     progress: float = 0.0
-    started_utc: Optional[str] = None
-    finished_utc: Optional[str] = None
+    started_utc: str | None = None
+    finished_utc: str | None = None
     message: str = ""
-    kpis: Optional[dict] = None
+    kpis: dict | None = None
     channels: dict = field(default_factory=dict)
     attempts: int = 0
     version: int = 0  # bumped on every change, for the progress stream
@@ -348,9 +393,13 @@ class PreparedRun:
     coil_documents: dict = field(default_factory=dict)  # the same by name, as documents
 
     def request(self) -> dict:
-        return {"scenario": self.scenario.model_dump(mode="json"), "schedule_document": self.schedule_document,
-                "schedule_id": self.schedule_id, "archive_rate_hz": self.archive_rate_hz,
-                "coil_documents": self.coil_documents}
+        return {
+            "scenario": self.scenario.model_dump(mode="json"),
+            "schedule_document": self.schedule_document,
+            "schedule_id": self.schedule_id,
+            "archive_rate_hz": self.archive_rate_hz,
+            "coil_documents": self.coil_documents,
+        }
 
 
 def check_run(scenario, schedule, archive_rate_hz: float, max_run_sim_s: float, coil_schedules=None) -> None:
@@ -372,13 +421,23 @@ def check_run(scenario, schedule, archive_rate_hz: float, max_run_sim_s: float, 
     archive_stride(scenario, archive_rate_hz)
     total_s = scenario.duration_s * len(scenario.controller_sets()) * len(seeds_of(scenario))
     if total_s > max_run_sim_s:
-        raise ScenarioError(f"duration_s: {scenario.duration_s:g} s x {len(scenario.controller_sets())} controller "
-                            f"sets x {len(seeds_of(scenario))} seeds = {total_s:g} s of simulated time, above the "
-                            f"limit of {max_run_sim_s:g} s per run")
+        raise ScenarioError(
+            f"duration_s: {scenario.duration_s:g} s x {len(scenario.controller_sets())} controller "
+            f"sets x {len(seeds_of(scenario))} seeds = {total_s:g} s of simulated time, above the "
+            f"limit of {max_run_sim_s:g} s per run"
+        )
 
 
-def prepare_run(scenario_doc, schedule_ref: Optional[str], resolve_schedule: Callable, *, controllers=None,
-                seeds=None, archive_rate_hz: float = 100.0, max_run_sim_s: float = 3600.0) -> PreparedRun:
+def prepare_run(
+    scenario_doc,
+    schedule_ref: str | None,
+    resolve_schedule: Callable,
+    *,
+    controllers=None,
+    seeds=None,
+    archive_rate_hz: float = 100.0,
+    max_run_sim_s: float = 3600.0,
+) -> PreparedRun:
     """Validate a run request: a scenario by name (``schedules/scenarios/``) or inline, and its schedule.
 
     ``resolve_schedule(ref)`` returns ``(schedule, document, schedule_id)`` for a stored id or a schedule
@@ -398,11 +457,18 @@ def prepare_run(scenario_doc, schedule_ref: Optional[str], resolve_schedule: Cal
     coils = {name: resolve_schedule(name) for name in scenario.coil_change_schedules()}
     coil_schedules = {name: c[0] for name, c in coils.items()}
     check_run(scenario, schedule, archive_rate_hz, max_run_sim_s, coil_schedules)
-    return PreparedRun(scenario, schedule, document, schedule_id, archive_rate_hz, coil_schedules,
-                       {name: c[1] for name, c in coils.items()})
+    return PreparedRun(
+        scenario,
+        schedule,
+        document,
+        schedule_id,
+        archive_rate_hz,
+        coil_schedules,
+        {name: c[1] for name, c in coils.items()},
+    )
 
 
-def load_named_scenario(name: str, directory: Optional[Path] = None):
+def load_named_scenario(name: str, directory: Path | None = None):
     """A scenario file of ``schedules/scenarios/`` by name (``paper-fig5`` or ``paper-fig5.yaml``)."""
     from millsim.scenario import load_scenario
     from services.settings import SCENARIOS_DIR
@@ -446,8 +512,9 @@ class RunQueue:
         self._recover()
 
     def _new_pool(self) -> cf.ProcessPoolExecutor:
-        pool = cf.ProcessPoolExecutor(self.workers, mp_context=self._ctx, initializer=_init_worker,
-                                      initargs=(self._progress, self._cancel))
+        pool = cf.ProcessPoolExecutor(
+            self.workers, mp_context=self._ctx, initializer=_init_worker, initargs=(self._progress, self._cancel)
+        )
         # spawn every worker now, not when the first runs arrive
         self._warm = [pool.submit(_ping) for _ in range(self.workers)]
         return pool
@@ -479,8 +546,13 @@ class RunQueue:
             if queued >= self.max_queued:
                 retry = self._retry_after_s(queued)
                 raise QueueFull(f"runs: the queue holds {queued} runs, its limit; retry in {retry} s", retry)
-            record = RunRecord(id=secrets.token_hex(8), status="queued", created_utc=_utc_now(),
-                               scenario=prepared.scenario.name, request=prepared.request())
+            record = RunRecord(
+                id=secrets.token_hex(8),
+                status="queued",
+                created_utc=_utc_now(),
+                scenario=prepared.scenario.name,
+                request=prepared.request(),
+            )
             self._records[record.id] = record
             self._persist(record)
             self._dispatch(record, prepared)
@@ -504,7 +576,7 @@ class RunQueue:
             raise UnknownRun(f"run {run_id}: no archive (status {record.status})")
         return path
 
-    def cancel_or_delete(self, run_id: str) -> Optional[RunRecord]:
+    def cancel_or_delete(self, run_id: str) -> RunRecord | None:
         """Cancel a queued or running run (returns it); forget a finished one and its archive (returns None)."""
         with self._lock:
             record = self._records.get(run_id) if RUN_ID.fullmatch(run_id or "") else None
@@ -534,9 +606,18 @@ class RunQueue:
         slot = self._next_slot
         self._next_slot = (self._next_slot + 1) % CANCEL_SLOTS
         self._cancel[slot] = 0
-        spec = RunSpec(record.id, slot, prepared.scenario, prepared.schedule, prepared.schedule_document,
-                       prepared.schedule_id, self.mill, str(self._archive_file(record.id)), prepared.archive_rate_hz,
-                       prepared.coil_schedules)
+        spec = RunSpec(
+            record.id,
+            slot,
+            prepared.scenario,
+            prepared.schedule,
+            prepared.schedule_document,
+            prepared.schedule_id,
+            self.mill,
+            str(self._archive_file(record.id)),
+            prepared.archive_rate_hz,
+            prepared.coil_schedules,
+        )
         record.attempts += 1
         try:
             future = self._pool.submit(execute_run, spec)
@@ -590,7 +671,7 @@ class RunQueue:
             self._archive_file(record.id).unlink(missing_ok=True)
         self._touch(record)
 
-    def _discard_archive_of_unfinished(self, run_id: str, record: Optional[RunRecord]) -> None:
+    def _discard_archive_of_unfinished(self, run_id: str, record: RunRecord | None) -> None:
         # a run cancelled (or deleted) while its worker finished it anyway leaves no archive behind
         if record is None or record.status != "done":
             self._archive_file(run_id).unlink(missing_ok=True)
@@ -655,9 +736,15 @@ class RunQueue:
                 try:
                     req = record.request
                     coils = req.get("coil_documents", {})
-                    prepared = PreparedRun(parse_scenario(req["scenario"]), parse_schedule(req["schedule_document"]),
-                                           req["schedule_document"], req["schedule_id"], req["archive_rate_hz"],
-                                           {name: parse_schedule(doc) for name, doc in coils.items()}, coils)
+                    prepared = PreparedRun(
+                        parse_scenario(req["scenario"]),
+                        parse_schedule(req["schedule_document"]),
+                        req["schedule_document"],
+                        req["schedule_id"],
+                        req["archive_rate_hz"],
+                        {name: parse_schedule(doc) for name, doc in coils.items()},
+                        coils,
+                    )
                 except (MillsimError, KeyError) as exc:
                     self._finish(record, RunOutcome("failed", f"cannot resume after restart: {exc}"))
                     continue
@@ -667,8 +754,8 @@ class RunQueue:
 
 
 def _copy(record: RunRecord) -> RunRecord:
-    return RunRecord(**{**asdict(record)})
+    return RunRecord(**asdict(record))
 
 
 def _utc_now() -> str:
-    return datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%S.%fZ")
+    return datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%S.%fZ")

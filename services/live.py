@@ -15,6 +15,7 @@ Three kinds of thread touch it, and only one touches the simulation:
 Setpoints arrive by REST or Zenoh and go through the same ``LiveMill.request_setpoint``; a refused one
 leaves the mill rolling, changes nothing and is published on ``events`` with its reason.
 """
+
 from __future__ import annotations
 
 import concurrent.futures as cf
@@ -26,10 +27,11 @@ import queue
 import sys
 import threading
 import time
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field, replace
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any, Callable, Iterator, NamedTuple, Optional, Protocol, Sequence
+from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 
@@ -69,6 +71,7 @@ class Publisher(Protocol):
 
 # --- telemetry messages, shared with the batch runs' archives -----------------------------------------
 
+
 @dataclass(frozen=True)
 class MillSamples:
     """Samples of every looper and stand at some control instants: SI, except ``u0``, ``u1``, ``s`` in the
@@ -97,36 +100,73 @@ class MillSamples:
         return int(self.k.size)
 
     @classmethod
-    def from_block(cls, block: Block, sim_layout, p: MillParams, period_s: float) -> "MillSamples":
+    def from_block(cls, block: Block, sim_layout, p: MillParams, period_s: float) -> MillSamples:
         """The samples a ``Simulation.advance`` recorded, with no gauge or resistance disturbance."""
         x, u = block.x, block.u
         exit_m = np.broadcast_to(p.stands.exit_thickness_m, (block.k.size, p.n_stands))
         sigma = x[:, sim_layout.sigma]
-        return cls(block.k, period_s, x[:, sim_layout.theta], x[:, sim_layout.omega], sigma, x[:, sim_layout.torque],
-                   block.theta_ref, block.sigma_ref, block.u0, block.u1, block.s, x[:, sim_layout.speed],
-                   u[:, sim_layout.speed_ref], exit_m, forward_slips(p, sigma, exit_m, None))
+        return cls(
+            block.k,
+            period_s,
+            x[:, sim_layout.theta],
+            x[:, sim_layout.omega],
+            sigma,
+            x[:, sim_layout.torque],
+            block.theta_ref,
+            block.sigma_ref,
+            block.u0,
+            block.u1,
+            block.s,
+            x[:, sim_layout.speed],
+            u[:, sim_layout.speed_ref],
+            exit_m,
+            forward_slips(p, sigma, exit_m, None),
+        )
 
     @classmethod
-    def from_result(cls, r: SimResult, p: MillParams, rows: np.ndarray, k: np.ndarray, period_s: float,
-                    delta_h_m: np.ndarray, delta_k_pa: np.ndarray) -> "MillSamples":
+    def from_result(
+        cls,
+        r: SimResult,
+        p: MillParams,
+        rows: np.ndarray,
+        k: np.ndarray,
+        period_s: float,
+        delta_h_m: np.ndarray,
+        delta_k_pa: np.ndarray,
+    ) -> MillSamples:
         """Rows ``rows`` of a batch run's result; ``delta_h_m``, ``delta_k_pa`` are its disturbances there."""
         exit_m = p.stands.exit_thickness_m + delta_h_m
         sigma = r.sigma_pa[rows]
-        return cls(k, period_s, r.theta_rad[rows], r.omega_rad_s[rows], sigma, r.torque_nm[rows],
-                   r.theta_ref_rad[rows], r.sigma_ref_pa[rows], r.u0[rows], r.u1[rows], r.s[rows], r.speed_m_s[rows],
-                   r.speed_ref_m_s[rows], exit_m, forward_slips(p, sigma, exit_m, delta_k_pa))
+        return cls(
+            k,
+            period_s,
+            r.theta_rad[rows],
+            r.omega_rad_s[rows],
+            sigma,
+            r.torque_nm[rows],
+            r.theta_ref_rad[rows],
+            r.sigma_ref_pa[rows],
+            r.u0[rows],
+            r.u1[rows],
+            r.s[rows],
+            r.speed_m_s[rows],
+            r.speed_ref_m_s[rows],
+            exit_m,
+            forward_slips(p, sigma, exit_m, delta_k_pa),
+        )
 
 
-def forward_slips(p: MillParams, sigma_pa: np.ndarray, exit_m: np.ndarray,
-                  delta_k_pa: Optional[np.ndarray]) -> np.ndarray:
+def forward_slips(p: MillParams, sigma_pa: np.ndarray, exit_m: np.ndarray, delta_k_pa: np.ndarray | None) -> np.ndarray:
     """Forward slip of every stand at every sample (``millsim.physics.mill.stand_slips``, row-wise)."""
     n = sigma_pa.shape[0]
     entry_m = np.concatenate([np.full((n, 1), p.strip.entry_thickness_m), exit_m[:, :-1]], axis=1)
-    tensions = np.concatenate([np.full((n, 1), p.entry_tension_pa), sigma_pa, np.full((n, 1), p.exit_tension_pa)],
-                              axis=1)
+    tensions = np.concatenate(
+        [np.full((n, 1), p.entry_tension_pa), sigma_pa, np.full((n, 1), p.exit_tension_pa)], axis=1
+    )
     resistance = p.stands.deformation_resistance_pa + (0.0 if delta_k_pa is None else delta_k_pa)
-    return slip.forward_slip(entry_m, exit_m, p.stands.work_roll_radius_m, resistance, tensions[:, 1:],
-                             tensions[:, :-1])
+    return slip.forward_slip(
+        entry_m, exit_m, p.stands.work_roll_radius_m, resistance, tensions[:, 1:], tensions[:, :-1]
+    )
 
 
 class Message(NamedTuple):
@@ -141,8 +181,13 @@ class Message(NamedTuple):
 class TelemetryKeys:
     """The keys of one mill's loopers and stands, and the running ``seq`` of each key."""
 
-    def __init__(self, mill: str, looper_numbers: Sequence[int], stand_numbers: Sequence[int],
-                 seq: Optional[dict[str, int]] = None):
+    def __init__(
+        self,
+        mill: str,
+        looper_numbers: Sequence[int],
+        stand_numbers: Sequence[int],
+        seq: dict[str, int] | None = None,
+    ):
         self.loopers = [keys.looper_telemetry(n, mill) for n in looper_numbers]
         self.stands = [keys.stand_telemetry(n, mill) for n in stand_numbers]
         self.seq = {} if seq is None else seq
@@ -171,17 +216,42 @@ def telemetry_messages(samples: MillSamples, controllers: Sequence[str], tkeys: 
         for j, key in loopers:
             n = seq.get(key, 0)
             seq[key] = n + 1
-            yield Message(key, "looper_telemetry", ni, {
-                "t": ti, "theta_deg": theta[i][j], "omega_deg_s": omega[i][j], "sigma_mpa": sigma[i][j],
-                "torque_knm": torque[i][j], "speed_m_s": speed[i][j], "theta_ref_deg": theta_ref[i][j],
-                "sigma_ref_mpa": sigma_ref[i][j], "u0": u0[i][j], "u1": u1[i][j], "s": s[i][j],
-                "controller": controllers[j], "seq": n})
+            yield Message(
+                key,
+                "looper_telemetry",
+                ni,
+                {
+                    "t": ti,
+                    "theta_deg": theta[i][j],
+                    "omega_deg_s": omega[i][j],
+                    "sigma_mpa": sigma[i][j],
+                    "torque_knm": torque[i][j],
+                    "speed_m_s": speed[i][j],
+                    "theta_ref_deg": theta_ref[i][j],
+                    "sigma_ref_mpa": sigma_ref[i][j],
+                    "u0": u0[i][j],
+                    "u1": u1[i][j],
+                    "s": s[i][j],
+                    "controller": controllers[j],
+                    "seq": n,
+                },
+            )
         for j, key in stands:
             n = seq.get(key, 0)
             seq[key] = n + 1
-            yield Message(key, "stand_telemetry", ni, {
-                "t": ti, "speed_m_s": speed[i][j], "speed_ref_m_s": speed_ref[i][j],
-                "exit_thickness_mm": exit_mm[i][j], "forward_slip": forward_slip[i][j], "seq": n})
+            yield Message(
+                key,
+                "stand_telemetry",
+                ni,
+                {
+                    "t": ti,
+                    "speed_m_s": speed[i][j],
+                    "speed_ref_m_s": speed_ref[i][j],
+                    "exit_thickness_mm": exit_mm[i][j],
+                    "forward_slip": forward_slip[i][j],
+                    "seq": n,
+                },
+            )
 
 
 def tune_for_real_time() -> None:
@@ -215,6 +285,7 @@ def package_versions() -> dict[str, str]:
 
 
 # --- coils and their design ----------------------------------------------------------------------------
+
 
 @dataclass(frozen=True)
 class CoilPlan:
@@ -273,8 +344,9 @@ class DesignPool:
         self._executor = self._new()
 
     def _new(self) -> cf.ProcessPoolExecutor:
-        executor = cf.ProcessPoolExecutor(self._max_workers, mp_context=multiprocessing.get_context("spawn"),
-                                          initializer=_warm_up)
+        executor = cf.ProcessPoolExecutor(
+            self._max_workers, mp_context=multiprocessing.get_context("spawn"), initializer=_warm_up
+        )
         self.warm = executor.submit(_warm_up)  # start the process now, not at the first coil change
         return executor
 
@@ -301,7 +373,7 @@ class LiveConfig:
     period_s: float = 1e-3
     block_periods: int = 5
     record_every: int = 10  # control periods per telemetry sample
-    archive_dir: Optional[Path] = None  # None: no live archive
+    archive_dir: Path | None = None  # None: no live archive
     archive_every: int = 1  # telemetry samples per archived sample
     archive_segment_s: float = 900.0  # simulated seconds per live archive file: a coil may roll for weeks
     archive_keep_bytes: int = 10 * 2**30  # the live archives' total; the oldest files go first
@@ -353,7 +425,7 @@ class _BlockItem(NamedTuple):
 
 
 class _EventItem(NamedTuple):
-    coil: Optional[_Coil]
+    coil: _Coil | None
     t_s: float
     kind: str
     detail: str
@@ -384,13 +456,18 @@ class LagStats:
             return self._ring[:n].copy()
         return np.roll(self._ring, -(n % size))
 
-    def summary_ms(self) -> dict[str, Optional[float]]:
+    def summary_ms(self) -> dict[str, float | None]:
         lags = self.values_s()
         if lags.size == 0:
             return {"last": None, "p50": None, "p99": None, "max": None, "blocks": 0}
         p50, p99 = np.percentile(lags, [50, 99]) * 1e3
-        return {"last": float(lags[-1] * 1e3), "p50": float(p50), "p99": float(p99), "max": self.max_s * 1e3,
-                "blocks": self.count}
+        return {
+            "last": float(lags[-1] * 1e3),
+            "p50": float(p50),
+            "p99": float(p99),
+            "max": self.max_s * 1e3,
+            "blocks": self.count,
+        }
 
 
 class LiveMill:
@@ -404,9 +481,9 @@ class LiveMill:
         self._outbox: queue.Queue = queue.Queue(maxsize=config.outbox_size)
         self._stopping = threading.Event()
         self._lock = threading.Lock()  # pending work and counters shared with request threads
-        self._sim: Optional[Simulation] = None  # the pacing thread's alone
-        self._coil: Optional[_Coil] = None
-        self._snapshot: Optional[_Snapshot] = None
+        self._sim: Simulation | None = None  # the pacing thread's alone
+        self._coil: _Coil | None = None
+        self._snapshot: _Snapshot | None = None
         self._seq: dict[str, int] = {}
         self._coils = 0
         self._origin = 0.0
@@ -417,16 +494,17 @@ class LiveMill:
         self.blocks_dropped = 0
         self.samples_dropped = 0
         self.events_dropped = 0
-        self.last_error: Optional[str] = None
-        self._pending_coil: Optional[dict] = None
+        self.last_error: str | None = None
+        self._pending_coil: dict | None = None
         self._pending_controllers: dict[int, str] = {}
         self._archive = None  # the telemetry thread's alone
-        self._archive_coil: Optional[_Coil] = None
+        self._archive_coil: _Coil | None = None
         self._archive_info: dict = {}
         self._closers: list[threading.Thread] = []
         self._pacer = threading.Thread(target=self._pace_loop, name=f"millsim-pacing-{config.mill}", daemon=True)
-        self._sender = threading.Thread(target=self._telemetry_loop, name=f"millsim-telemetry-{config.mill}",
-                                        daemon=True)
+        self._sender = threading.Thread(
+            target=self._telemetry_loop, name=f"millsim-telemetry-{config.mill}", daemon=True
+        )
         self._kernel_warm = False
 
     # --- lifetime --------------------------------------------------------------------------------------
@@ -454,10 +532,10 @@ class LiveMill:
         check_plan(plan)
         with self._lock:
             if self._pending_coil is not None:
-                raise MillBusy(f"schedule: coil {self._pending_coil['name']} is still synthesizing; try again when "
-                               "it is rolling")
-            self._pending_coil = {"schedule_id": plan.schedule_id, "name": plan.schedule.name,
-                                  "since_utc": _utc_now()}
+                raise MillBusy(
+                    f"schedule: coil {self._pending_coil['name']} is still synthesizing; try again when it is rolling"
+                )
+            self._pending_coil = {"schedule_id": plan.schedule_id, "name": plan.schedule.name, "since_utc": _utc_now()}
             pending = dict(self._pending_coil)
         future = self._designer.submit(design_coil, plan)
         future.add_done_callback(lambda f: self._coil_designed(f, plan))
@@ -471,27 +549,37 @@ class LiveMill:
                 self._pending_coil = None
             reason = _reason(exc)
             self.last_error = f"schedule {plan.schedule.name}: {reason}"
-            self._event("input_refused", f"coil change to {plan.schedule.name} refused: {reason}",
-                        schedule_id=plan.schedule_id)
+            self._event(
+                "input_refused", f"coil change to {plan.schedule.name} refused: {reason}", schedule_id=plan.schedule_id
+            )
             return
         if not self._stopping.is_set():
             self.install_coil(design)
 
     def install_coil(self, design: CoilDesign) -> None:
         """Queue a designed coil; the pacing thread swaps it in between two blocks."""
-        sim = Simulation(design.params, list(design.controllers), period_s=self.config.period_s,
-                         record_every=self.config.record_every)
+        sim = Simulation(
+            design.params,
+            list(design.controllers),
+            period_s=self.config.period_s,
+            record_every=self.config.record_every,
+        )
         if not self._kernel_warm:  # the first advance loads (or compiles) the kernel: not on the real-time loop
             Simulation(design.params, list(design.controllers), period_s=self.config.period_s).advance(
-                np.zeros((1, sim.layout.n_disturbances)))
+                np.zeros((1, sim.layout.n_disturbances))
+            )
             self._kernel_warm = True
         self._commands.put(lambda: self._swap_coil(sim, design))
 
     def _swap_coil(self, sim: Simulation, design: CoilDesign) -> None:
         self._coils += 1
         p = design.params
-        coil = _Coil(self._coils, design, _utc_now(),
-                     TelemetryKeys(self.config.mill, p.looper_numbers, stand_numbers(p), self._seq))
+        coil = _Coil(
+            self._coils,
+            design,
+            _utc_now(),
+            TelemetryKeys(self.config.mill, p.looper_numbers, stand_numbers(p), self._seq),
+        )
         self._sim, self._coil = sim, coil
         self._zeros = np.zeros((self.config.periods_per_block, sim.layout.n_disturbances))
         self._origin = time.perf_counter()
@@ -500,14 +588,19 @@ class LiveMill:
                 self._pending_coil = None
             self._pending_controllers.clear()
         self._take_snapshot()
-        self._event("schedule_loaded", f"coil {coil.number}: schedule {design.plan.schedule.name}",
-                    schedule_id=design.plan.schedule_id, coil=coil.number,
-                    controllers={str(n): c.name for n, c in zip(p.looper_numbers, design.controllers)})
+        self._event(
+            "schedule_loaded",
+            f"coil {coil.number}: schedule {design.plan.schedule.name}",
+            schedule_id=design.plan.schedule_id,
+            coil=coil.number,
+            controllers={str(n): c.name for n, c in zip(p.looper_numbers, design.controllers)},
+        )
 
     # --- setpoints and controllers ---------------------------------------------------------------------
 
-    def request_setpoint(self, number: int, theta_deg: Optional[float] = None, sigma_mpa: Optional[float] = None,
-                         source: str = "rest") -> cf.Future:
+    def request_setpoint(
+        self, number: int, theta_deg: float | None = None, sigma_mpa: float | None = None, source: str = "rest"
+    ) -> cf.Future:
         """Queue a setpoint change; the future gives ``SetpointApplied`` or the ``SetpointError``.
 
         The check is ``Simulation.set_setpoint`` (``millsim.setpoint.apply_setpoint``), applied between
@@ -527,28 +620,43 @@ class LiveMill:
             return  # the caller gave up waiting; an unanswered change is not applied
         sim = self._sim
         try:
-            sim.set_setpoint(number, None if theta_deg is None else theta_deg * DEG,
-                             None if sigma_mpa is None else sigma_mpa * MPA)
+            sim.set_setpoint(
+                number, None if theta_deg is None else theta_deg * DEG, None if sigma_mpa is None else sigma_mpa * MPA
+            )
         except MillsimError as exc:
             future.set_exception(exc)
-            self._event("input_refused", str(exc), looper=number, source=source,
-                        request=_drop_none({"theta_deg": theta_deg, "sigma_mpa": sigma_mpa}))
+            self._event(
+                "input_refused",
+                str(exc),
+                looper=number,
+                source=source,
+                request=_drop_none({"theta_deg": theta_deg, "sigma_mpa": sigma_mpa}),
+            )
             return
         j = number - sim.params.first_looper
-        applied = SetpointApplied(number, float(sim.params.loopers.theta_ref_rad[j] / DEG),
-                                  float(sim.params.loopers.sigma_ref_pa[j] / MPA), sim.t_s)
+        applied = SetpointApplied(
+            number,
+            float(sim.params.loopers.theta_ref_rad[j] / DEG),
+            float(sim.params.loopers.sigma_ref_pa[j] / MPA),
+            sim.t_s,
+        )
         future.set_result(applied)
         self._take_snapshot()
-        self._event("setpoint_changed", f"looper {number}: theta_ref_deg={applied.theta_ref_deg:g}, "
-                    f"sigma_ref_mpa={applied.sigma_ref_mpa:g}", looper=number, source=source,
-                    theta_ref_deg=applied.theta_ref_deg, sigma_ref_mpa=applied.sigma_ref_mpa)
+        self._event(
+            "setpoint_changed",
+            f"looper {number}: theta_ref_deg={applied.theta_ref_deg:g}, sigma_ref_mpa={applied.sigma_ref_mpa:g}",
+            looper=number,
+            source=source,
+            theta_ref_deg=applied.theta_ref_deg,
+            sigma_ref_mpa=applied.sigma_ref_mpa,
+        )
 
     def _refuse(self, future: cf.Future, number: int, source: str, exc: MillsimError) -> None:
         future.set_running_or_notify_cancel()
         future.set_exception(exc)
         self._event("input_refused", str(exc), looper=number, source=source)
 
-    def on_bus_setpoint(self, number: int, payload: Optional[dict], error: Optional[str]) -> None:
+    def on_bus_setpoint(self, number: int, payload: dict | None, error: str | None) -> None:
         """``ZenohBus.on_setpoint`` callback: the same path as REST; refusals go out on ``events``."""
         if error is not None:
             self._event("input_refused", f"looper {number}: {error}", looper=number, source="zenoh")
@@ -560,12 +668,15 @@ class LiveMill:
         check_controller_name(name)
         snap = self._require_snapshot()
         if number not in snap.params.looper_numbers:
-            raise SetpointError(f"looper: {number} is not a looper of this mill "
-                                f"({snap.params.looper_numbers[0]}..{snap.params.looper_numbers[-1]})")
+            raise SetpointError(
+                f"looper: {number} is not a looper of this mill "
+                f"({snap.params.looper_numbers[0]}..{snap.params.looper_numbers[-1]})"
+            )
         with self._lock:
             if number in self._pending_controllers:
-                raise MillBusy(f"looper {number}: a switch to {self._pending_controllers[number]} is still "
-                               "synthesizing")
+                raise MillBusy(
+                    f"looper {number}: a switch to {self._pending_controllers[number]} is still synthesizing"
+                )
             self._pending_controllers[number] = name
         coil = snap.coil
         future = self._designer.submit(design_looper, snap.params, number, name)
@@ -578,8 +689,9 @@ class LiveMill:
         except (Exception, cf.CancelledError) as exc:  # noqa: BLE001 - reported as an event, the mill rolls on
             with self._lock:
                 self._pending_controllers.pop(number, None)
-            self._event("input_refused", f"looper {number}: controller {name}: {_reason(exc)}", looper=number,
-                        source=source)
+            self._event(
+                "input_refused", f"looper {number}: controller {name}: {_reason(exc)}", looper=number, source=source
+            )
             return
         self._commands.put(lambda: self._switch(coil, number, controller, source))
 
@@ -587,17 +699,28 @@ class LiveMill:
         with self._lock:
             self._pending_controllers.pop(number, None)
         if coil is not self._coil:
-            self._event("input_refused", f"looper {number}: switch to {controller.name} dropped: the coil changed "
-                        "while it was synthesized", looper=number, source=source)
+            self._event(
+                "input_refused",
+                f"looper {number}: switch to {controller.name} dropped: the coil changed while it was synthesized",
+                looper=number,
+                source=source,
+            )
             return
         sim = self._sim
         j = sim.looper_index(number)
         before = sim.controllers[j].name
         sim.switch_controller(number, controller)
         self._take_snapshot()
-        self._event("controller_switched", f"looper {number}: {before} -> {controller.name}", looper=number,
-                    source=source, controller=controller.name, previous=before, gamma=controller.gamma,
-                    summary=controller.summary())
+        self._event(
+            "controller_switched",
+            f"looper {number}: {before} -> {controller.name}",
+            looper=number,
+            source=source,
+            controller=controller.name,
+            previous=before,
+            gamma=controller.gamma,
+            summary=controller.summary(),
+        )
 
     def looper_numbers(self) -> tuple[int, ...]:
         """Numbers of the loopers of the coil rolling now."""
@@ -640,8 +763,9 @@ class LiveMill:
             self._origin += lag
         self._take_snapshot()
         if block.k.size:
-            self._offer(_BlockItem(self._coil, block, sim.params, tuple(c.name for c in sim.controllers)),
-                        samples=block.k.size)
+            self._offer(
+                _BlockItem(self._coil, block, sim.params, tuple(c.name for c in sim.controllers)), samples=block.k.size
+            )
         if sim.status != kernel.OK:
             self._restart_after_fault(sim)
 
@@ -663,19 +787,22 @@ class LiveMill:
     def _restart_after_fault(self, sim: Simulation) -> None:
         self.faults += 1
         status = STATUS_NAMES[sim.status]
-        detail = (f"coil {self._coil.number}: plant {status} at t = {sim.t_s:.3f} s; restarted from the trim as a "
-                  "new coil")
+        detail = (
+            f"coil {self._coil.number}: plant {status} at t = {sim.t_s:.3f} s; restarted from the trim as a new coil"
+        )
         self.last_error = detail
         self._event("fault", detail, status=status)
         design = replace(self._coil.design, params=sim.params, controllers=tuple(sim.controllers))
-        fresh = Simulation(sim.params, list(sim.controllers), period_s=self.config.period_s,
-                           record_every=self.config.record_every)
+        fresh = Simulation(
+            sim.params, list(sim.controllers), period_s=self.config.period_s, record_every=self.config.record_every
+        )
         self._swap_coil(fresh, design)
 
     def _take_snapshot(self) -> None:
         sim = self._sim
-        self._snapshot = _Snapshot(self._coil, sim.t_s, sim.x.copy(), sim.params,
-                                   tuple(c.name for c in sim.controllers))
+        self._snapshot = _Snapshot(
+            self._coil, sim.t_s, sim.x.copy(), sim.params, tuple(c.name for c in sim.controllers)
+        )
 
     # --- telemetry -------------------------------------------------------------------------------------
 
@@ -736,14 +863,23 @@ class LiveMill:
         if archive is None:
             return
         t_ns = round(item.t_s * 1e9)
-        archive.write(keys.events(self.config.mill), "event", t_ns,
-                      {"t": item.t_s, "kind": item.kind, "detail": item.detail, **fields})
+        archive.write(
+            keys.events(self.config.mill),
+            "event",
+            t_ns,
+            {"t": item.t_s, "kind": item.kind, "detail": item.detail, **fields},
+        )
         if item.kind == "controller_switched":
-            archive.add_metadata(f"millsim.controller_switch.looper{item.fields['looper']}.t{t_ns}",
-                                 {"t_s": repr(item.t_s), "looper": str(item.fields["looper"]),
-                                  "summary": _json(item.fields.get("summary"))})
+            archive.add_metadata(
+                f"millsim.controller_switch.looper{item.fields['looper']}.t{t_ns}",
+                {
+                    "t_s": repr(item.t_s),
+                    "looper": str(item.fields["looper"]),
+                    "summary": _json(item.fields.get("summary")),
+                },
+            )
 
-    def _archive_for(self, coil: _Coil, open_new: bool = True, t_s: Optional[float] = None):
+    def _archive_for(self, coil: _Coil, open_new: bool = True, t_s: float | None = None):
         """The archive of ``coil`` for samples from simulated time ``t_s`` on; opening one (a new coil, or the
         next segment of this one once ``archive_segment_s`` have passed) closes the previous file in a closer
         thread and prunes the oldest live archives beyond ``archive_keep_bytes``."""
@@ -770,16 +906,21 @@ class LiveMill:
                 prune_archives(self._archive.path.parent, self.config.archive_keep_bytes, keep=self._archive.path)
             except OSError as exc:  # a file removed by hand meanwhile: try again at the next segment
                 _log.warning("pruning the live archives failed: %s", exc)
-        self._archive_info = {"path": str(self._archive.path) if self._archive else None, "coil": coil.number,
-                              "part": part, "segment_start_s": 0.0 if t_s is None else t_s}
+        self._archive_info = {
+            "path": str(self._archive.path) if self._archive else None,
+            "coil": coil.number,
+            "part": part,
+            "segment_start_s": 0.0 if t_s is None else t_s,
+        }
         return self._archive
 
     def _close_archive(self, wait: bool) -> None:
         archive, self._archive, self._archive_coil = self._archive, None, None
         if archive is None:
             return
-        closer = threading.Thread(target=_close_quietly, args=(archive,), name=f"archive-close-{archive.path.name}",
-                                  daemon=True)
+        closer = threading.Thread(
+            target=_close_quietly, args=(archive,), name=f"archive-close-{archive.path.name}", daemon=True
+        )
         closer.start()
         self._closers = [c for c in self._closers if c.is_alive()] + [closer]
         if wait:
@@ -793,8 +934,11 @@ class LiveMill:
         with self._lock:
             pending_coil = dict(self._pending_coil) if self._pending_coil else None
             pending_controllers = {str(n): name for n, name in self._pending_controllers.items()}
-            drops = {"blocks_dropped": self.blocks_dropped, "samples_dropped": self.samples_dropped,
-                     "events_dropped": self.events_dropped}
+            drops = {
+                "blocks_dropped": self.blocks_dropped,
+                "samples_dropped": self.samples_dropped,
+                "events_dropped": self.events_dropped,
+            }
         synthesizing = pending_coil is not None or bool(pending_controllers)
         rolling = snap is not None and self._pacer.is_alive()
         if not self._pacer.is_alive():
@@ -805,20 +949,29 @@ class LiveMill:
         lost = bus["dropped"] + drops["samples_dropped"]
         offered = bus["published"] + bus["failed"] + bus["queue_depth"] + lost
         state = {
-            "mill": self.config.mill, "status": status, "rolling": rolling,
+            "mill": self.config.mill,
+            "status": status,
+            "rolling": rolling,
             "telemetry_rate_hz": self.config.telemetry_rate_hz,
             "block_s": self.config.periods_per_block * self.config.period_s,
-            "lag_ms": self.lag.summary_ms(), "overruns": self.overruns, "faults": self.faults,
+            "lag_ms": self.lag.summary_ms(),
+            "overruns": self.overruns,
+            "faults": self.faults,
             "pending": {"schedule": pending_coil, "controllers": pending_controllers},
             "telemetry": {**bus, **drops, "drop_fraction": lost / offered if offered else 0.0},
-            "archive": self._archive_state(), "last_error": self.last_error,
-            "coil": None, "t_s": None, "schedule": None, "loopers": [], "stands": [],
+            "archive": self._archive_state(),
+            "last_error": self.last_error,
+            "coil": None,
+            "t_s": None,
+            "schedule": None,
+            "loopers": [],
+            "stands": [],
         }
         if snap is not None:
             state.update(_rolling_state(snap))
         return state
 
-    def _archive_state(self) -> Optional[dict]:
+    def _archive_state(self) -> dict | None:
         archive = self._archive
         if archive is None:
             return None
@@ -845,18 +998,30 @@ def _rolling_state(snap: _Snapshot) -> dict:
     lay = layout_of(p)
     x = snap.x
     plan = snap.coil.design.plan
-    loopers = [{"looper": n, "controller": snap.controllers[j],
-                "theta_deg": _finite(x[lay.theta][j] / DEG), "sigma_mpa": _finite(x[lay.sigma][j] / MPA),
-                "theta_ref_deg": float(p.loopers.theta_ref_rad[j] / DEG),
-                "sigma_ref_mpa": float(p.loopers.sigma_ref_pa[j] / MPA),
-                "theta_min_deg": float(p.loopers.theta_min_rad[j] / DEG),
-                "theta_max_deg": float(p.loopers.theta_max_rad[j] / DEG)}
-               for j, n in enumerate(p.looper_numbers)]
-    stands = [{"stand": number, "name": name, "speed_m_s": _finite(x[lay.speed][i])}
-              for i, (number, name) in enumerate(zip(stand_numbers(p), p.stands.names))]
-    return {"coil": snap.coil.number, "t_s": snap.t_s,
-            "schedule": {"id": plan.schedule_id, "name": plan.schedule.name, "started_utc": snap.coil.started_utc},
-            "loopers": loopers, "stands": stands}
+    loopers = [
+        {
+            "looper": n,
+            "controller": snap.controllers[j],
+            "theta_deg": _finite(x[lay.theta][j] / DEG),
+            "sigma_mpa": _finite(x[lay.sigma][j] / MPA),
+            "theta_ref_deg": float(p.loopers.theta_ref_rad[j] / DEG),
+            "sigma_ref_mpa": float(p.loopers.sigma_ref_pa[j] / MPA),
+            "theta_min_deg": float(p.loopers.theta_min_rad[j] / DEG),
+            "theta_max_deg": float(p.loopers.theta_max_rad[j] / DEG),
+        }
+        for j, n in enumerate(p.looper_numbers)
+    ]
+    stands = [
+        {"stand": number, "name": name, "speed_m_s": _finite(x[lay.speed][i])}
+        for i, (number, name) in enumerate(zip(stand_numbers(p), p.stands.names))
+    ]
+    return {
+        "coil": snap.coil.number,
+        "t_s": snap.t_s,
+        "schedule": {"id": plan.schedule_id, "name": plan.schedule.name, "started_utc": snap.coil.started_utc},
+        "loopers": loopers,
+        "stands": stands,
+    }
 
 
 def open_coil_archive(config: LiveConfig, number: int, design: CoilDesign, started_utc: str, part: int = 1):
@@ -871,16 +1036,24 @@ def open_coil_archive(config: LiveConfig, number: int, design: CoilDesign, start
     suffix = f"-part{part:03d}" if part > 1 else ""
     path = directory / f"{config.mill}-{stamp}-coil{number:04d}{suffix}.mcap"
     metadata = {
-        "kind": "live-coil", "mill": config.mill, "coil": str(number), "part": str(part), "started_utc": started_utc,
-        "schedule": plan.schedule.name, "schedule_id": plan.schedule_id, "schedule_hash": schedule_hash(plan.schedule),
-        "scenario": "live", "seed": "none",
+        "kind": "live-coil",
+        "mill": config.mill,
+        "coil": str(number),
+        "part": str(part),
+        "started_utc": started_utc,
+        "schedule": plan.schedule.name,
+        "schedule_id": plan.schedule_id,
+        "schedule_hash": schedule_hash(plan.schedule),
+        "scenario": "live",
+        "seed": "none",
         "telemetry_rate_hz": repr(config.telemetry_rate_hz),
         "archive_rate_hz": repr(config.telemetry_rate_hz / config.archive_every),
         "controllers": _json({str(n): c.summary() for n, c in zip(design.params.looper_numbers, design.controllers)}),
         "versions": _json(package_versions()),
     }
-    return ArchiveWriter(path, metadata=metadata, attachments={"schedule.yaml": schedule_yaml(plan.document)},
-                         block_when_full=False)
+    return ArchiveWriter(
+        path, metadata=metadata, attachments={"schedule.yaml": schedule_yaml(plan.document)}, block_when_full=False
+    )
 
 
 def prune_archives(directory: Path, keep_bytes: int, keep: Path) -> list[Path]:
@@ -897,8 +1070,9 @@ def prune_archives(directory: Path, keep_bytes: int, keep: Path) -> list[Path]:
         total -= size
         deleted.append(path)
     if deleted:
-        _log.info("live archives over %d bytes: deleted the oldest %d (%s ...)", keep_bytes, len(deleted),
-                  deleted[0].name)
+        _log.info(
+            "live archives over %d bytes: deleted the oldest %d (%s ...)", keep_bytes, len(deleted), deleted[0].name
+        )
     return deleted
 
 
@@ -915,7 +1089,7 @@ def _close_quietly(archive) -> None:
         _log.error("%s", exc)
 
 
-def _finite(value) -> Optional[float]:
+def _finite(value) -> float | None:
     """A float for JSON; None for the NaN of a plant that diverged in the last block."""
     value = float(value)
     return value if np.isfinite(value) else None
@@ -940,4 +1114,4 @@ def _drop_none(d: dict) -> dict:
 
 
 def _utc_now() -> str:
-    return datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
+    return datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%SZ")

@@ -1,15 +1,21 @@
 """Figures of a run: the paper's Figures 5-7 for one looper, or the six loopers of the mill."""
+
 import matplotlib
 
 matplotlib.use("Agg")  # files only: the service and CI have no display
-import matplotlib.pyplot as plt  # noqa: E402
+import matplotlib.pyplot as plt
 
-from millsim.kpi import hinf_index_trace, penalty_and_disturbance  # noqa: E402
-from millsim.sim.result import SimResult  # noqa: E402
-from millsim.units import DEG, MPA  # noqa: E402
+from millsim.kpi import hinf_index_trace, penalty_and_disturbance
+from millsim.sim.result import SimResult
+from millsim.units import DEG, MPA
 
-COLOURS = {"ismc-hinf": "tab:red", "hinf": "tab:blue", "pid": "tab:green", "pid-swapped": "tab:olive",
-           "pid-angle-only": "tab:gray"}
+COLOURS = {
+    "ismc-hinf": "tab:red",
+    "hinf": "tab:blue",
+    "pid": "tab:green",
+    "pid-swapped": "tab:olive",
+    "pid-angle-only": "tab:gray",
+}
 
 
 def _deviations(r: SimResult, j: int):
@@ -42,8 +48,11 @@ def _paper_figures(runs, title):
             z, w = penalty_and_disturbance(r, 0, window)
             axes[2, 0].plot(r.t_s[window], hinf_index_trace(r.t_s[window], z, w), color=colour, label=label)
         axes[2, 1].plot(r.t_s, r.s[:, 0, 0], color=colour, label=f"{label} s1", lw=0.7)
-    labels = [("delta theta (deg)", "delta sigma (MPa)"), ("delta T_u_ref (kN*m)", "delta V_R_ref (cm/s)"),
-              ("H-inf index (Fig. 7)", "sliding variable s1 (kN*m)")]
+    labels = [
+        ("delta theta (deg)", "delta sigma (MPa)"),
+        ("delta T_u_ref (kN*m)", "delta V_R_ref (cm/s)"),
+        ("H-inf index (Fig. 7)", "sliding variable s1 (kN*m)"),
+    ]
     for row, pair in zip(axes, labels):
         for ax, text in zip(row, pair):
             ax.set_ylabel(text)

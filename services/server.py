@@ -4,6 +4,7 @@
 with one line before uvicorn starts; ``Runtime.close`` stops in reverse order. Tests and benchmarks start
 a ``Runtime`` the same way on ephemeral ports.
 """
+
 from __future__ import annotations
 
 import json
@@ -13,9 +14,8 @@ import re
 import socket
 import threading
 from dataclasses import dataclass
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
-from typing import Optional
 
 import yaml
 
@@ -42,14 +42,20 @@ class StoredSchedule:
     schedule: Schedule
 
     def public(self) -> dict:
-        return {"id": self.id, "name": self.name, "description": self.description, "created_utc": self.created_utc,
-                "stands": len(self.schedule.stands), "loopers": len(self.schedule.loopers)}
+        return {
+            "id": self.id,
+            "name": self.name,
+            "description": self.description,
+            "created_utc": self.created_utc,
+            "stands": len(self.schedule.stands),
+            "loopers": len(self.schedule.loopers),
+        }
 
 
 class ScheduleStore:
     """Validated schedules by content id; kept as JSON under ``directory`` when given."""
 
-    def __init__(self, directory: Optional[Path], files_dir: Path = SCHEDULES_DIR):
+    def __init__(self, directory: Path | None, files_dir: Path = SCHEDULES_DIR):
         self.directory = directory
         self.files_dir = files_dir
         self._lock = threading.Lock()
@@ -70,15 +76,16 @@ class ScheduleStore:
         """Validate (``millsim.schedule.parse_schedule``) and store; the same schedule keeps its id."""
         return self._insert(document, None)
 
-    def _insert(self, document: dict, created_utc: Optional[str]) -> StoredSchedule:
+    def _insert(self, document: dict, created_utc: str | None) -> StoredSchedule:
         schedule = parse_schedule(document)
         schedule_id = schedule_hash(schedule)[:16]
         with self._lock:
             existing = self._items.get(schedule_id)
             if existing is not None:
                 return existing
-            item = StoredSchedule(schedule_id, schedule.name, schedule.description, created_utc or _utc_now(),
-                                  document, schedule)
+            item = StoredSchedule(
+                schedule_id, schedule.name, schedule.description, created_utc or _utc_now(), document, schedule
+            )
             self._items[schedule_id] = item
         self._persist(item)
         return item
@@ -124,8 +131,10 @@ class ScheduleStore:
         names = sorted(p.name for p in self.files_dir.glob("*.yaml"))
         name = ref if ref.endswith((".yaml", ".yml")) else f"{ref}.yaml"
         if not SCHEDULE_FILE.fullmatch(ref or "") or name not in names:
-            raise ScheduleError(f"schedule: '{ref}' is neither a stored schedule id nor a file in "
-                                f"{self.files_dir.name}/ ({', '.join(names)})")
+            raise ScheduleError(
+                f"schedule: '{ref}' is neither a stored schedule id nor a file in "
+                f"{self.files_dir.name}/ ({', '.join(names)})"
+            )
         return self.add_file(self.files_dir / name)
 
     def resolve_for_run(self, ref: str):
@@ -143,7 +152,7 @@ class Runtime:
         self.mill = None
         self.designer = None
         self.jobs = None
-        self.default_schedule: Optional[StoredSchedule] = None
+        self.default_schedule: StoredSchedule | None = None
 
     def start(self) -> None:
         """Open in dependency order; a refusal (schedule, port, config) is one MillsimError line."""
@@ -158,12 +167,18 @@ class Runtime:
             raise SettingsError(f"setting archive_dir={str(s.archive_dir)!r}: cannot create: {exc.strerror}") from None
         self.store.load()
         self.default_schedule = self.store.add_file(s.schedule)
-        plan = CoilPlan(self.default_schedule.schedule, self.default_schedule.id, self.default_schedule.document,
-                        s.controller)
+        plan = CoilPlan(
+            self.default_schedule.schedule, self.default_schedule.id, self.default_schedule.document, s.controller
+        )
         try:
-            self.bus = ZenohBus.open(s.mill, listen=s.zenoh_resolved_listen, connect=s.zenoh_connect or (),
-                                     mode=s.zenoh_resolved_mode, config_file=s.zenoh_config,
-                                     queue_size=s.telemetry_queue_size)
+            self.bus = ZenohBus.open(
+                s.mill,
+                listen=s.zenoh_resolved_listen,
+                connect=s.zenoh_connect or (),
+                mode=s.zenoh_resolved_mode,
+                config_file=s.zenoh_config,
+                queue_size=s.telemetry_queue_size,
+            )
         except ValueError as exc:
             raise SettingsError(f"zenoh: {exc}") from None
         self.designer = DesignPool()
@@ -187,8 +202,12 @@ class Runtime:
         self.jobs.wait_ready(timeout_s)
 
     def close(self) -> None:
-        for part, stop in ((self.mill, "close"), (self.bus, "close"), (self.designer, "shutdown"),
-                           (self.jobs, "close")):
+        for part, stop in (
+            (self.mill, "close"),
+            (self.bus, "close"),
+            (self.designer, "shutdown"),
+            (self.jobs, "close"),
+        ):
             if part is not None:
                 try:
                     getattr(part, stop)()
@@ -201,10 +220,16 @@ def live_config(s: Settings):
     from services.settings import LIVE_CONTROL_PERIOD_S
 
     archive_every = max(1, round(s.telemetry_rate_hz / s.live_archive_rate_hz))
-    return LiveConfig(mill=s.mill, period_s=LIVE_CONTROL_PERIOD_S, block_periods=s.block_periods,
-                      record_every=s.record_every, archive_dir=s.archive_dir if s.live_archive else None,
-                      archive_every=archive_every, archive_segment_s=s.live_archive_segment_s,
-                      archive_keep_bytes=int(s.live_archive_keep_mb * 2**20))
+    return LiveConfig(
+        mill=s.mill,
+        period_s=LIVE_CONTROL_PERIOD_S,
+        block_periods=s.block_periods,
+        record_every=s.record_every,
+        archive_dir=s.archive_dir if s.live_archive else None,
+        archive_every=archive_every,
+        archive_segment_s=s.live_archive_segment_s,
+        archive_keep_bytes=int(s.live_archive_keep_mb * 2**20),
+    )
 
 
 def bind_socket(host: str, port: int) -> socket.socket:
@@ -235,15 +260,21 @@ def serve(args) -> None:
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     settings = settings_from_args(args)
     if not _is_loopback(settings.host) and settings.token() is None:
-        _log.warning("listening on %s without MILLSIM_API_TOKEN: anyone who reaches it can steer the mill",
-                     settings.host)
+        _log.warning(
+            "listening on %s without MILLSIM_API_TOKEN: anyone who reaches it can steer the mill", settings.host
+        )
     sock = bind_socket(settings.host, settings.port)
     runtime = Runtime(settings)
     try:
         runtime.start()
-        _log.info("millsim: REST on http://%s:%d (docs at /docs), zenoh %s %s, mill '%s'", settings.host,
-                  sock.getsockname()[1], settings.zenoh_resolved_mode,
-                  settings.zenoh_resolved_listen or settings.zenoh_connect, settings.mill)
+        _log.info(
+            "millsim: REST on http://%s:%d (docs at /docs), zenoh %s %s, mill '%s'",
+            settings.host,
+            sock.getsockname()[1],
+            settings.zenoh_resolved_mode,
+            settings.zenoh_resolved_listen or settings.zenoh_connect,
+            settings.mill,
+        )
         config = uvicorn.Config(create_app(settings, runtime), log_level="info", lifespan="on")
         uvicorn.Server(config).run(sockets=[sock])
     finally:
@@ -252,4 +283,4 @@ def serve(args) -> None:
 
 
 def _utc_now() -> str:
-    return datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%S.%fZ")
+    return datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%S.%fZ")

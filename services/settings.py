@@ -8,9 +8,10 @@ Examples
 >>> Settings(port=0, telemetry_rate_hz=250).record_every
 4
 """
+
 import os
 from pathlib import Path
-from typing import Annotated, Any, Literal, Optional
+from typing import Annotated, Any, Literal
 
 from pydantic import Field, SecretStr, ValidationError, field_validator, model_validator
 from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
@@ -40,7 +41,7 @@ def _split_endpoints(value: Any) -> Any:
     return value
 
 
-Endpoints = Annotated[Optional[list[str]], NoDecode]
+Endpoints = Annotated[list[str] | None, NoDecode]
 
 
 def _default_workers() -> int:
@@ -55,10 +56,10 @@ class Settings(BaseSettings):
 
     host: str = "127.0.0.1"
     port: int = Field(8000, ge=0, le=65535)
-    zenoh_mode: Optional[Literal["peer", "client", "router"]] = None  # default: client with connect, else peer
+    zenoh_mode: Literal["peer", "client", "router"] | None = None  # default: client with connect, else peer
     zenoh_listen: Endpoints = None  # default: tcp/127.0.0.1:7447 for a peer, none for a client
     zenoh_connect: Endpoints = None
-    zenoh_config: Optional[Path] = None
+    zenoh_config: Path | None = None
     mill: str = Field("hsm", pattern=r"^[A-Za-z0-9_\-]+$")
     schedule: Path = SCHEDULES_DIR / "paper-table2.yaml"
     controller: str = "ismc-hinf"
@@ -74,7 +75,7 @@ class Settings(BaseSettings):
     max_queued_runs: int = Field(64, ge=1, le=4000)
     max_run_sim_s: float = Field(3600.0, gt=0)
     max_body_bytes: int = Field(1024 * 1024, ge=1024)
-    api_token: Optional[SecretStr] = None
+    api_token: SecretStr | None = None
 
     @field_validator("zenoh_listen", "zenoh_connect", mode="before")
     @classmethod
@@ -90,7 +91,7 @@ class Settings(BaseSettings):
 
     @field_validator("api_token")
     @classmethod
-    def _token(cls, value: Optional[SecretStr]) -> Optional[SecretStr]:
+    def _token(cls, value: SecretStr | None) -> SecretStr | None:
         return None if value is None or not value.get_secret_value() else value
 
     @model_validator(mode="after")
@@ -118,7 +119,7 @@ class Settings(BaseSettings):
         return "client" if self.zenoh_connect else "peer"
 
     @property
-    def zenoh_resolved_listen(self) -> Optional[list[str]]:
+    def zenoh_resolved_listen(self) -> list[str] | None:
         """Listen endpoints to ask for; None leaves them to the config file."""
         if self.zenoh_listen is not None:
             return list(self.zenoh_listen)
@@ -126,7 +127,7 @@ class Settings(BaseSettings):
             return None
         return [] if self.zenoh_resolved_mode == "client" else list(DEFAULT_LISTEN)
 
-    def token(self) -> Optional[str]:
+    def token(self) -> str | None:
         return None if self.api_token is None else self.api_token.get_secret_value()
 
 
@@ -138,8 +139,17 @@ def _periods_per_sample(rate_hz: float, name: str) -> int:
     return whole
 
 
-SERVE_FLAGS = ("host", "port", "zenoh_listen", "zenoh_connect", "zenoh_config", "mill", "schedule", "archive_dir",
-               "telemetry_rate_hz")
+SERVE_FLAGS = (
+    "host",
+    "port",
+    "zenoh_listen",
+    "zenoh_connect",
+    "zenoh_config",
+    "mill",
+    "schedule",
+    "archive_dir",
+    "telemetry_rate_hz",
+)
 
 
 def load_settings(**overrides) -> Settings:

@@ -3,18 +3,37 @@
 
 def _table(headers: list[str], rows: list[list[str]]) -> str:
     widths = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(headers)]
-    line = lambda cells: "  ".join(c.rjust(w) for c, w in zip(cells, widths))  # noqa: E731
+    line = lambda cells: "  ".join(c.rjust(w) for c, w in zip(cells, widths))
     return "\n".join([line(headers), line(["-" * w for w in widths])] + [line(r) for r in rows])
 
 
 def format_trim_table(name: str, stands: list[dict], loopers: list[dict]) -> str:
     s_head = ["stand", "entry_mm", "exit_mm", "red_%", "K_mpa", "V_R_m_s", "v_exit_m_s", "S_f", "S_b"]
-    s_rows = [[r["stand"], f"{r['entry_thickness_mm']:.2f}", f"{r['exit_thickness_mm']:.2f}", f"{r['reduction_pct']:.1f}",
-               f"{r['deformation_resistance_mpa']:.0f}", f"{r['roll_speed_m_s']:.3f}", f"{r['strip_exit_speed_m_s']:.3f}",
-               f"{r['forward_slip']:.4f}", f"{r['backward_slip']:.4f}"] for r in stands]
+    s_rows = [
+        [
+            r["stand"],
+            f"{r['entry_thickness_mm']:.2f}",
+            f"{r['exit_thickness_mm']:.2f}",
+            f"{r['reduction_pct']:.1f}",
+            f"{r['deformation_resistance_mpa']:.0f}",
+            f"{r['roll_speed_m_s']:.3f}",
+            f"{r['strip_exit_speed_m_s']:.3f}",
+            f"{r['forward_slip']:.4f}",
+            f"{r['backward_slip']:.4f}",
+        ]
+        for r in stands
+    ]
     l_head = ["looper", "between", "theta_ref_deg", "sigma_ref_mpa", "torque_knm"]
-    l_rows = [[str(r["looper"]), r["between"], f"{r['theta_ref_deg']:.1f}", f"{r['sigma_ref_mpa']:.2f}",
-               f"{r['torque_knm']:.3f}"] for r in loopers]
+    l_rows = [
+        [
+            str(r["looper"]),
+            r["between"],
+            f"{r['theta_ref_deg']:.1f}",
+            f"{r['sigma_ref_mpa']:.2f}",
+            f"{r['torque_knm']:.3f}",
+        ]
+        for r in loopers
+    ]
     return f"schedule {name}: valid, trimmed\n\n{_table(s_head, s_rows)}\n\n{_table(l_head, l_rows)}"
 
 

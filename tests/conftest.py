@@ -1,4 +1,5 @@
 """Shared fixtures: the repository's schedules and scenarios, and a private controller cache."""
+
 import os
 import tempfile
 from pathlib import Path

@@ -1,4 +1,5 @@
 """Bad schedules and scenarios are refused with one line naming the field and the reason, on every path."""
+
 import copy
 import subprocess
 import sys
@@ -80,11 +81,20 @@ def test_python_api_refuses(case):
 
 
 def _cli(*args):
-    return subprocess.run([sys.executable, "-m", "services.cli", *args], capture_output=True, text=True)
+    return subprocess.run([sys.executable, "-m", "services.cli", *args], capture_output=True, text=True, check=False)
 
 
-@pytest.mark.parametrize("case", ["missing field", "pass not thinner", "non-finite number", "mass flow cannot balance",
-                                  "looper cannot touch the strip", "setpoint outside angle range"])
+@pytest.mark.parametrize(
+    "case",
+    [
+        "missing field",
+        "pass not thinner",
+        "non-finite number",
+        "mass flow cannot balance",
+        "looper cannot touch the strip",
+        "setpoint outside angle range",
+    ],
+)
 def test_schedule_check_and_simulate_refuse(case, tmp_path):
     edit, words = CASES[case]
     bad = tmp_path / "bad.yaml"

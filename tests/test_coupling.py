@@ -1,4 +1,5 @@
 """The loopers of the mill are coupled through the slips, and the speed cascade keeps upstream loopers calm."""
+
 from millsim.kpi import run_kpis
 from millsim.runner import run_scenario
 from millsim.scenario import parse_scenario
@@ -7,12 +8,23 @@ from tests.conftest import SCHEDULES
 
 
 def _run(looper, cascade):
-    scenario = parse_scenario({
-        "name": "coupling", "schedule": "medium.yaml", "duration_s": 4.0, "controllers": ["hinf"],
-        "speed_cascade": cascade,
-        "disturbances": [{"channel": "w_xi_cm_s", "loopers": [looper], "start_s": 0.5,
-                          "signal": {"kind": "constant", "value": -1.0}}],
-    })
+    scenario = parse_scenario(
+        {
+            "name": "coupling",
+            "schedule": "medium.yaml",
+            "duration_s": 4.0,
+            "controllers": ["hinf"],
+            "speed_cascade": cascade,
+            "disturbances": [
+                {
+                    "channel": "w_xi_cm_s",
+                    "loopers": [looper],
+                    "start_s": 0.5,
+                    "signal": {"kind": "constant", "value": -1.0},
+                }
+            ],
+        }
+    )
     r = run_scenario(scenario, load_schedule(SCHEDULES / "medium.yaml"), scenario.controller_sets()[0])
     assert r.ok
     return run_kpis(r, 0.5)["loopers"]

@@ -1,4 +1,5 @@
 """Scenario events: setpoint steps are tracked, controller switches are bumpless, faults degrade gracefully."""
+
 import json
 import subprocess
 import sys
@@ -15,8 +16,14 @@ from tests.conftest import SCHEDULES
 
 
 def _run(events, controllers=("hinf",), duration=6.0, looper=None, disturbances=()):
-    doc = {"name": "events", "schedule": "paper-table2.yaml", "duration_s": duration,
-           "controllers": list(controllers), "events": events, "disturbances": list(disturbances)}
+    doc = {
+        "name": "events",
+        "schedule": "paper-table2.yaml",
+        "duration_s": duration,
+        "controllers": list(controllers),
+        "events": events,
+        "disturbances": list(disturbances),
+    }
     if looper:
         doc["looper"] = looper
     scenario = parse_scenario(doc)
@@ -32,20 +39,32 @@ def test_setpoint_step_is_tracked():
 
 
 def test_controller_switch_is_bumpless():
-    r = _run([{"kind": "setpoint", "time_s": 0.5, "looper": 4, "sigma_mpa": 8.5},
-              {"kind": "controller", "time_s": 1.0, "looper": 4, "controller": "pid"}], looper=4, duration=3.0)
+    r = _run(
+        [
+            {"kind": "setpoint", "time_s": 0.5, "looper": 4, "sigma_mpa": 8.5},
+            {"kind": "controller", "time_s": 1.0, "looper": 4, "controller": "pid"},
+        ],
+        looper=4,
+        duration=3.0,
+    )
     assert r.ok and r.controllers[4] == "pid"
     k = int(np.argmin(np.abs(r.t_s - 1.0)))
     u = r.u0[:, 0] + r.u1[:, 0]
     jump = np.abs(u[k] - u[k - 1])
-    typical = np.median(np.abs(np.diff(u[k - 200:k], axis=0)), axis=0) + 1e-6
+    typical = np.median(np.abs(np.diff(u[k - 200 : k], axis=0)), axis=0) + 1e-6
     assert np.all(jump < 50 * typical + 0.05), (jump, typical)
 
 
 def test_angle_sensor_loss_degrades_gracefully():
     """The controller dead-reckons the angle from the looper speed; under the paper's w_xi it stays bounded."""
-    w_xi = [{"channel": "w_xi_cm_s", "loopers": "all", "start_s": 0.5,
-             "signal": {"kind": "sine", "amplitude": 0.4, "frequency_rad_s": 7.0}}]
+    w_xi = [
+        {
+            "channel": "w_xi_cm_s",
+            "loopers": "all",
+            "start_s": 0.5,
+            "signal": {"kind": "sine", "amplitude": 0.4, "frequency_rad_s": 7.0},
+        }
+    ]
     healthy = run_kpis(_run([], ("ismc-hinf",), disturbances=w_xi), 1.0)["loopers"]["3"]
     r = _run([{"kind": "angle-sensor-loss", "time_s": 1.0, "looper": 3}], ("ismc-hinf",), disturbances=w_xi)
     assert r.ok
@@ -65,8 +84,12 @@ def test_designs_are_cached_by_content(paper_params):
 
 
 def test_linearize_without_looper_gives_the_coupled_mill():
-    out = subprocess.run([sys.executable, "-m", "services.cli", "linearize", str(SCHEDULES / "medium.yaml"), "--json"],
-                         capture_output=True, text=True, check=True)
+    out = subprocess.run(
+        [sys.executable, "-m", "services.cli", "linearize", str(SCHEDULES / "medium.yaml"), "--json"],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
     model = json.loads(out.stdout)
     assert len(model["states"]) == 6 * 6 + 7 == len(model["A"])
     assert "sigma_3" in model["states"] and "V_R_F7" in model["states"]

@@ -1,4 +1,5 @@
 """The dependency rules of STYLE.md: the library never imports the runtime, and each I/O library has one adapter."""
+
 import ast
 from pathlib import Path
 
@@ -41,6 +42,9 @@ def test_simulation_does_not_import_scenarios():
 def test_one_adapter_per_io_library():
     owners = {"zenoh": {"services/bus/zenoh_bus.py"}, "mcap": {"services/archive.py"}}
     for lib, allowed in owners.items():
-        users = {str(p.relative_to(ROOT)) for p in _modules("services") + _modules("millsim")
-                 if any(n.split(".")[0] == lib for n in _imports(p))}
+        users = {
+            str(p.relative_to(ROOT))
+            for p in _modules("services") + _modules("millsim")
+            if any(n.split(".")[0] == lib for n in _imports(p))
+        }
         assert users <= allowed, (lib, users)

@@ -1,4 +1,5 @@
 """The claims of section 5 that must hold in our simulation, with H-infinity as the reference controller."""
+
 import pytest
 
 from millsim.runner import compare_controllers

@@ -9,6 +9,7 @@ the paper's because K, rho and epsilon were designed in them (paper-notes).
 Designs are pure functions of the linear model and the options, so they are cached by content hash,
 in memory and on disk (``MILLSIM_CACHE_DIR``, default ``~/.cache/millsim``).
 """
+
 import hashlib
 import json
 import os
@@ -63,9 +64,15 @@ class LooperController:
 
     def summary(self) -> dict:
         """JSON-ready gains and figures for reports and archive metadata."""
-        return {"controller": self.name, "K": self.K.tolist(), "gamma": self.gamma, "gamma_opt": self.gamma_opt,
-                "rho": self.rho if self.sliding else None, "epsilon": self.epsilon if self.sliding else None,
-                **self.details}
+        return {
+            "controller": self.name,
+            "K": self.K.tolist(),
+            "gamma": self.gamma,
+            "gamma_opt": self.gamma_opt,
+            "rho": self.rho if self.sliding else None,
+            "epsilon": self.epsilon if self.sliding else None,
+            **self.details,
+        }
 
 
 def check_controller_name(name: str) -> str:
@@ -74,7 +81,9 @@ def check_controller_name(name: str) -> str:
     return name
 
 
-def design_controller(name: str, model: LinearModel, options: ControllerOptions = ControllerOptions()) -> LooperController:
+def design_controller(
+    name: str, model: LinearModel, options: ControllerOptions = ControllerOptions()
+) -> LooperController:
     """Design controller ``name`` for the 7-state looper model (cached by content hash)."""
     check_controller_name(name)
     key = _cache_key(name, model, options)
@@ -92,12 +101,30 @@ def _design(name: str, model: LinearModel, options: ControllerOptions) -> Looper
     A, B = model.A, model.B
     if name in PID_SCHEMES:
         tuning = tune_pid(A, B, name)
-        return LooperController(name, tuning.K, False, options.rho, options.epsilon, A, B,
-                                details={"gains": tuning.gains, "itae": tuning.itae, "robustness": tuning.robustness})
-    result = synthesize_hinf(A, B, model.D, np.array(options.C), np.array(options.H),
-                             gamma_tolerance=options.gamma_tolerance)
-    return LooperController(name, result.K, name == "ismc-hinf", options.rho, options.epsilon, A, B,
-                            gamma=result.gamma, gamma_opt=result.gamma_opt)
+        return LooperController(
+            name,
+            tuning.K,
+            False,
+            options.rho,
+            options.epsilon,
+            A,
+            B,
+            details={"gains": tuning.gains, "itae": tuning.itae, "robustness": tuning.robustness},
+        )
+    result = synthesize_hinf(
+        A, B, model.D, np.array(options.C), np.array(options.H), gamma_tolerance=options.gamma_tolerance
+    )
+    return LooperController(
+        name,
+        result.K,
+        name == "ismc-hinf",
+        options.rho,
+        options.epsilon,
+        A,
+        B,
+        gamma=result.gamma,
+        gamma_opt=result.gamma_opt,
+    )
 
 
 def _design_code_hash() -> str:
@@ -131,13 +158,33 @@ def _load_disk(key: str) -> LooperController | None:
         doc = json.loads(path.read_text())
     except (OSError, ValueError):
         return None
-    return LooperController(doc["name"], np.array(doc["K"]), doc["sliding"], doc["rho"], doc["epsilon"],
-                            np.array(doc["A"]), np.array(doc["B"]), doc["gamma"], doc["gamma_opt"], doc["details"])
+    return LooperController(
+        doc["name"],
+        np.array(doc["K"]),
+        doc["sliding"],
+        doc["rho"],
+        doc["epsilon"],
+        np.array(doc["A"]),
+        np.array(doc["B"]),
+        doc["gamma"],
+        doc["gamma_opt"],
+        doc["details"],
+    )
 
 
 def _store_disk(key: str, c: LooperController) -> None:
-    doc = {"name": c.name, "K": c.K.tolist(), "sliding": c.sliding, "rho": c.rho, "epsilon": c.epsilon,
-           "A": c.A.tolist(), "B": c.B.tolist(), "gamma": c.gamma, "gamma_opt": c.gamma_opt, "details": c.details}
+    doc = {
+        "name": c.name,
+        "K": c.K.tolist(),
+        "sliding": c.sliding,
+        "rho": c.rho,
+        "epsilon": c.epsilon,
+        "A": c.A.tolist(),
+        "B": c.B.tolist(),
+        "gamma": c.gamma,
+        "gamma_opt": c.gamma_opt,
+        "details": c.details,
+    }
     directory = _cache_dir()
     try:
         directory.mkdir(parents=True, exist_ok=True)

@@ -10,6 +10,7 @@ inside ``rho <= (1 + delta)^2 rho*`` for the smallest convex bound on ``|K|``. T
 ``gamma`` is measured on the closed loop by :func:`millsim.control.norms.hinf_norm`, not read
 from the solver.
 """
+
 from dataclasses import dataclass
 
 import cvxpy as cp
@@ -135,17 +136,14 @@ def synthesize_hinf(A, B, D, C, H, *, gamma_tolerance=0.001, solver="CLARABEL"):
         f"gamma = {gamma:.6g} (gamma_opt = {gamma_opt:.6g}), max|K| = {np.max(np.abs(K)):.4g}, "
         f"fastest pole {np.min(poles.real):.4g}"
     )
-    return HinfResult(
-        K=K, gamma_opt=gamma_opt, gamma=gamma, poles=poles, status=status, message=message
-    )
+    return HinfResult(K=K, gamma_opt=gamma_opt, gamma=gamma, poles=poles, status=status, message=message)
 
 
 def _require_certificate_holds(gamma, rho_cap):
     """Raise if the measured norm breaks the bound ``gamma < sqrt(rho)`` that the LMI certifies."""
     if gamma > np.sqrt(rho_cap) * (1.0 + _CERTIFICATE_RTOL):
         raise SynthesisError(
-            f"closed-loop norm {gamma:.6g} exceeds the LMI certificate "
-            f"sqrt(rho) = {np.sqrt(rho_cap):.6g}"
+            f"closed-loop norm {gamma:.6g} exceeds the LMI certificate sqrt(rho) = {np.sqrt(rho_cap):.6g}"
         )
 
 
@@ -166,11 +164,13 @@ def _lemma1_constraints(plant, X, W, rho):
     n, q, p = A.shape[0], D.shape[1], C.shape[0]
     AXBW = A @ X + B @ W
     CXHW = C @ X + H @ W
-    lmi = cp.bmat([
-        [AXBW + AXBW.T, D, CXHW.T],
-        [D.T, -np.eye(q), np.zeros((q, p))],
-        [CXHW, np.zeros((p, q)), -rho * np.eye(p)],
-    ])
+    lmi = cp.bmat(
+        [
+            [AXBW + AXBW.T, D, CXHW.T],
+            [D.T, -np.eye(q), np.zeros((q, p))],
+            [CXHW, np.zeros((p, q)), -rho * np.eye(p)],
+        ]
+    )
     lmi = (lmi + lmi.T) / 2  # symmetric by construction; said explicitly so cvxpy sees it too
     size = n + q + p
     return [lmi << -_LMI_MARGIN * np.eye(size), X >> _LMI_MARGIN * np.eye(n)]
@@ -190,10 +190,7 @@ def _solve(problem, solver, stage):
         first_line = str(error).splitlines()[0]
         raise SynthesisError(f"{stage}: solver {solver} failed: {first_line}") from error
     if problem.status not in _ACCEPTED_STATUSES:
-        raise SynthesisError(
-            f"{stage}: solver status {problem.status!r}, expected 'optimal' "
-            "(is (A, B) stabilisable?)"
-        )
+        raise SynthesisError(f"{stage}: solver status {problem.status!r}, expected 'optimal' (is (A, B) stabilisable?)")
     return problem.status
 
 

@@ -6,6 +6,7 @@ imaginary axis exactly when the Hamiltonian matrix of ``gamma`` has an imaginary
 the midpoints between those crossing frequencies give a better lower bound. It is used to check
 what the synthesis in :mod:`millsim.control.hinf` promises, so it must not share code with it.
 """
+
 import numpy as np
 
 from millsim.errors import SynthesisError
@@ -104,9 +105,7 @@ def hinf_norm(A, B, C, D=None, *, rtol=1e-7):
         if peak <= (1.0 + rtol) * lower:
             return lower  # the crossings were rounding artefacts: nothing on the axis exceeds level
         lower = peak
-    raise SynthesisError(
-        f"hinf_norm: no convergence in {_MAX_ITERATIONS} iterations at rtol={rtol}"
-    )
+    raise SynthesisError(f"hinf_norm: no convergence in {_MAX_ITERATIONS} iterations at rtol={rtol}")
 
 
 def _as_system(A, B, C, D):
@@ -114,9 +113,7 @@ def _as_system(A, B, C, D):
     A, B, C = (np.atleast_2d(np.asarray(M, dtype=float)) for M in (A, B, C))
     n = A.shape[0]
     if A.shape != (n, n) or B.shape[0] != n or C.shape[1] != n:
-        raise SynthesisError(
-            f"state-space shapes: A {A.shape}, B {B.shape}, C {C.shape} do not fit a square A"
-        )
+        raise SynthesisError(f"state-space shapes: A {A.shape}, B {B.shape}, C {C.shape} do not fit a square A")
     D = np.zeros((C.shape[0], B.shape[1])) if D is None else np.atleast_2d(np.asarray(D, float))
     if D.shape != (C.shape[0], B.shape[1]):
         expected = (C.shape[0], B.shape[1])
@@ -128,9 +125,7 @@ def _require_hurwitz(A):
     """Raise unless every eigenvalue of ``A`` has a negative real part."""
     abscissa = float(np.max(np.linalg.eigvals(A).real))
     if not abscissa < 0.0:
-        raise SynthesisError(
-            f"A is not Hurwitz: largest real part of eig(A) = {abscissa:.6g}, limit < 0"
-        )
+        raise SynthesisError(f"A is not Hurwitz: largest real part of eig(A) = {abscissa:.6g}, limit < 0")
 
 
 def _initial_lower_bound(A, B, C, D):

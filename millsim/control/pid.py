@@ -94,6 +94,7 @@ random numbers; two runs on the same model return identical gains.
    On eq (21) the ``"pid"`` result is within 0.03 % of the ITAE a long differential-evolution
    run reaches. Cost: about 1000-1500 evaluations, a few seconds per scheme.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -425,10 +426,7 @@ def tune_pid(A, B, scheme="pid", *, horizon_s=3.0, dt_s=1e-3):
     K = pid_gain_matrix(scheme, gains)
     ev = _evaluate(prob, K, horizon_s, dt_s)
     if ev.violation > 0.0:
-        raise SynthesisError(
-            f"controller: tuning of scheme {scheme!r} ended infeasible "
-            f"(violation {ev.violation:.3g})"
-        )
+        raise SynthesisError(f"controller: tuning of scheme {scheme!r} ended infeasible (violation {ev.violation:.3g})")
     poles = np.sort_complex(ev.poles)
     K.setflags(write=False)
     poles.setflags(write=False)
@@ -444,9 +442,7 @@ def _check_model(A, B, horizon_s, dt_s):
     if not (np.all(np.isfinite(A)) and np.all(np.isfinite(B))):
         raise SynthesisError("controller: A or B has a non-finite entry")
     if not (horizon_s > 0.0 and dt_s > 0.0 and horizon_s / dt_s >= 10.0):
-        raise SynthesisError(
-            f"controller: horizon_s = {horizon_s}, dt_s = {dt_s}; need 0 < 10 dt_s <= horizon_s"
-        )
+        raise SynthesisError(f"controller: horizon_s = {horizon_s}, dt_s = {dt_s}; need 0 < 10 dt_s <= horizon_s")
     return A, B
 
 
@@ -466,9 +462,7 @@ def _problem(A, B, spec):
     on_error = np.ones((_N_INPUTS, _N_STATES))
     for term in spec.fixed:
         on_error[term.row, term.col] = 0.0
-    return _Problem(
-        spec, A[np.ix_(keep, keep)], B[keep], keep, E, F, rows, E[rows], on_error[:, keep]
-    )
+    return _Problem(spec, A[np.ix_(keep, keep)], B[keep], keep, E, F, rows, E[rows], on_error[:, keep])
 
 
 def _full_gains(spec, log_gains, fixed):
@@ -586,10 +580,7 @@ def _evaluate(prob, K, horizon_s, dt_s):
     violation += max(0.0, -POLE_SPEED_LIMIT_PER_S - fastest) / POLE_SPEED_LIMIT_PER_S
     if violation > 0.0:
         return _Evaluation(_INFEASIBLE_COST * (1.0 + violation), np.inf, violation, {}, poles)
-    ms = {
-        _INPUT_LABELS[i]: _peak_sensitivity(prob.A, prob.B, Kr, i, poles)
-        for i in _tuned_inputs(prob.scheme)
-    }
+    ms = {_INPUT_LABELS[i]: _peak_sensitivity(prob.A, prob.B, Kr, i, poles) for i in _tuned_inputs(prob.scheme)}
     violation = sum(max(0.0, v - MS_LIMIT) for v in ms.values())
     if violation > 0.0:
         return _Evaluation(_INFEASIBLE_COST * (1.0 + violation), np.inf, violation, ms, poles)

@@ -6,6 +6,7 @@ Hensel-Spittel ("Freiberg") flow stress with the S355J2 coefficients stored by t
 strain rate shifted by 0.1. The coefficients' validity range was not checked; F5-F7 strain rates above
 about 100 1/s are an extrapolation. Plane-strain resistance K = 1.155 * mean kf over the pass.
 """
+
 import numpy as np
 
 S355J2 = {"A": 2852.66e6, "m1": -0.00244, "m2": 0.41934, "m4": 0.00088, "m5": -0.00149, "m7": 0.12169, "m8": 0.000127}
@@ -17,8 +18,15 @@ def hensel_spittel_pa(temperature_c, strain, strain_rate_1_s, c=S355J2):
     e = strain + 0.1
     r = strain_rate_1_s + 0.1
     t = temperature_c
-    return (c["A"] * np.exp(c["m1"] * t) * e ** c["m2"] * np.exp(c["m4"] / e) * (1.0 + e) ** (c["m5"] * t)
-            * np.exp(c["m7"] * e) * r ** (c["m8"] * t))
+    return (
+        c["A"]
+        * np.exp(c["m1"] * t)
+        * e ** c["m2"]
+        * np.exp(c["m4"] / e)
+        * (1.0 + e) ** (c["m5"] * t)
+        * np.exp(c["m7"] * e)
+        * r ** (c["m8"] * t)
+    )
 
 
 def pass_resistance_pa(temperature_c, entry_m, exit_m, roll_radius_m, strip_speed_m_s, samples: int = 32):

@@ -4,6 +4,7 @@ The linear models come out in the paper's units (deg, deg/s, MPa, kN*m, cm/s) an
 states of eq (7): for the mill the state is ``[q (m), theta (m), omega (m), p (m), sigma (m), T_u (m), V_R (n)]``,
 which for one looper is the paper's ``[q, theta, omega, p, sigma, T_u, V_R]`` plus the master-stand speed.
 """
+
 from dataclasses import dataclass
 
 import numpy as np
@@ -28,8 +29,15 @@ class LinearModel:
     D: np.ndarray
 
     def to_json(self) -> dict:
-        return {"states": self.states, "inputs": self.inputs, "disturbances": self.disturbances, "units": self.units,
-                "A": self.A.tolist(), "B": self.B.tolist(), "D": self.D.tolist()}
+        return {
+            "states": self.states,
+            "inputs": self.inputs,
+            "disturbances": self.disturbances,
+            "units": self.units,
+            "A": self.A.tolist(),
+            "B": self.B.tolist(),
+            "D": self.D.tolist(),
+        }
 
 
 def complex_step_jacobian(f, z0: np.ndarray) -> np.ndarray:
@@ -76,7 +84,7 @@ def mill_model(p: MillParams, x: np.ndarray, u: np.ndarray) -> LinearModel:
     a, b, d = a * xs[None, :] / xs[:, None], b * us[None, :] / xs[:, None], d * ws[None, :] / xs[:, None]
     m, nx = lay.n_loopers, lay.n_states
     # augmented order [q, theta, omega, p, sigma, T_u, V_R]: integrators inserted before theta and sigma
-    plant_rows = np.r_[m:3 * m, 4 * m:nx + 2 * m]
+    plant_rows = np.r_[m : 3 * m, 4 * m : nx + 2 * m]
     aug = np.zeros((nx + 2 * m, nx + 2 * m))
     aug[np.ix_(plant_rows, plant_rows)] = a
     aug[np.arange(m), m + np.arange(m)] = 1.0  # q' = theta
@@ -85,7 +93,9 @@ def mill_model(p: MillParams, x: np.ndarray, u: np.ndarray) -> LinearModel:
     b_aug[plant_rows] = b
     d_aug = np.zeros((nx + 2 * m, d.shape[1]))
     d_aug[plant_rows] = d
-    return LinearModel(_augmented_names(p), _input_names(p), _disturbance_names(p), _augmented_units(p), aug, b_aug, d_aug)
+    return LinearModel(
+        _augmented_names(p), _input_names(p), _disturbance_names(p), _augmented_units(p), aug, b_aug, d_aug
+    )
 
 
 def _augmented_names(p: MillParams) -> list[str]:
@@ -110,5 +120,12 @@ def looper_model(segment: MillParams, x: np.ndarray, u: np.ndarray) -> LinearMod
     full = mill_model(segment, x, u)
     keep_x, keep_u = slice(0, 7), slice(0, 2)
     names = ["q", "theta", "omega", "p", "sigma", "T_u", "V_R"]
-    return LinearModel(names, ["T_u_ref", "V_R_ref"], ["w_omega", "w_xi"], {k: PAPER_STATE_UNITS[k] for k in names},
-                       full.A[keep_x, keep_x], full.B[keep_x, keep_u], full.D[keep_x])
+    return LinearModel(
+        names,
+        ["T_u_ref", "V_R_ref"],
+        ["w_omega", "w_xi"],
+        {k: PAPER_STATE_UNITS[k] for k in names},
+        full.A[keep_x, keep_x],
+        full.B[keep_x, keep_u],
+        full.D[keep_x],
+    )

@@ -3,6 +3,7 @@
 theta is measured from the horizontal; the looper roll lifts the strip above the pass line by
 ``R_l sin(theta) + R_r - H_1``. Functions broadcast over loopers and accept complex theta.
 """
+
 import numpy as np
 
 from millsim.params import LooperParams

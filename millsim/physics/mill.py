@@ -11,6 +11,7 @@ paper's single-looper model, the neighbour tensions being the boundary tensions.
 
 This is the readable reference right-hand side; ``millsim.sim.fast`` is tested against it.
 """
+
 from dataclasses import dataclass
 
 import numpy as np
@@ -120,8 +121,12 @@ def stand_slips(sigma_pa, p: MillParams, delta_h, delta_k):
     entry_m, exit_m = gauges_m(p, delta_h)
     tensions = np.concatenate(([p.entry_tension_pa], sigma_pa, [p.exit_tension_pa]))
     s_f = slip.forward_slip(
-        entry_m, exit_m, p.stands.work_roll_radius_m, p.stands.deformation_resistance_pa + delta_k,
-        tensions[1:], tensions[:-1],
+        entry_m,
+        exit_m,
+        p.stands.work_roll_radius_m,
+        p.stands.deformation_resistance_pa + delta_k,
+        tensions[1:],
+        tensions[:-1],
     )
     return s_f, slip.backward_slip(entry_m, exit_m, s_f)
 
@@ -138,10 +143,12 @@ def rhs(t, x, u, d, p: MillParams):
     load = looper.load_torque_nm(theta, sigma, thickness, p.strip.width_m, p.strip.density_kg_m3, p.gravity_m_s2, lp)
     mass_flow_gap = (1.0 + s_f[:-1]) * speed[:-1] - (1.0 - s_b[1:]) * speed[1:] + d[lay.w_xi]
     stiffness = p.strip.youngs_modulus_pa / lp.span_m
-    return np.concatenate((
-        omega,
-        (torque - load + d[lay.w_omega]) / lp.inertia_kg_m2,
-        stiffness * (looper.length_gradient_m(theta, lp) * omega - mass_flow_gap),
-        (u[lay.torque_ref] + d[lay.e_t] - torque) / lp.atr_time_constant_s,
-        (u[lay.speed_ref] + d[lay.e_v] - speed) / p.stands.asr_time_constant_s,
-    ))
+    return np.concatenate(
+        (
+            omega,
+            (torque - load + d[lay.w_omega]) / lp.inertia_kg_m2,
+            stiffness * (looper.length_gradient_m(theta, lp) * omega - mass_flow_gap),
+            (u[lay.torque_ref] + d[lay.e_t] - torque) / lp.atr_time_constant_s,
+            (u[lay.speed_ref] + d[lay.e_v] - speed) / p.stands.asr_time_constant_s,
+        )
+    )

@@ -5,6 +5,7 @@ backward slip follows from mass flow through the roll bite. All functions are nu
 compositions, so they broadcast over stands and accept complex arguments (complex-step
 linearisation).
 """
+
 import numpy as np
 
 

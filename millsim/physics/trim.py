@@ -5,6 +5,7 @@ balance mass flow at sigma_r, and the looper torques that balance the load at th
 in closed form: the master (last) stand speed from the exit speed, then each upstream stand from
 ``(1 + S_f^j) V_j = (1 - S_b^{j+1}) V_{j+1}``.
 """
+
 from dataclasses import dataclass, fields, replace
 
 import numpy as np
@@ -46,8 +47,13 @@ def trim_mill(p: MillParams) -> OperatingPoint:
     speeds = balanced_roll_speeds(p, s_f, s_b)
     _check_speed_limits(p, speeds)
     torque = looper.load_torque_nm(
-        lp.theta_ref_rad, lp.sigma_ref_pa, p.stands.exit_thickness_m[:-1], p.strip.width_m,
-        p.strip.density_kg_m3, p.gravity_m_s2, lp,
+        lp.theta_ref_rad,
+        lp.sigma_ref_pa,
+        p.stands.exit_thickness_m[:-1],
+        p.strip.width_m,
+        p.strip.density_kg_m3,
+        p.gravity_m_s2,
+        lp,
     )
     lay = layout_of(p)
     x = np.zeros(lay.n_states)
@@ -59,8 +65,10 @@ def trim_mill(p: MillParams) -> OperatingPoint:
 def _check_slips(p: MillParams, s_f, s_b) -> None:
     for name, f, b in zip(p.stands.names, s_f, s_b):
         if not (np.isfinite(f) and 0.0 <= f < 0.5):
-            raise ScheduleError(f"stand {name}: forward_slip={f:.4g} at the tension setpoints is outside [0, 0.5); "
-                                "the tension difference across the stand is too large for its deformation resistance")
+            raise ScheduleError(
+                f"stand {name}: forward_slip={f:.4g} at the tension setpoints is outside [0, 0.5); "
+                "the tension difference across the stand is too large for its deformation resistance"
+            )
         if not (np.isfinite(b) and b < 1.0):
             raise ScheduleError(f"stand {name}: backward_slip={b:.4g} at the tension setpoints is not below 1")
 
@@ -68,8 +76,10 @@ def _check_slips(p: MillParams, s_f, s_b) -> None:
 def _check_speed_limits(p: MillParams, speeds) -> None:
     for name, v, vmax in zip(p.stands.names, speeds, p.stands.max_roll_speed_m_s):
         if not (np.isfinite(v) and 0.0 < v <= vmax):
-            raise ScheduleError(f"stand {name}: roll speed {v:.4g} m/s needed to balance mass flow is outside "
-                                f"(0, max_roll_speed_m_s={vmax:.4g}]")
+            raise ScheduleError(
+                f"stand {name}: roll speed {v:.4g} m/s needed to balance mass flow is outside "
+                f"(0, max_roll_speed_m_s={vmax:.4g}]"
+            )
 
 
 def isolated_looper(p: MillParams, number: int) -> MillParams:
@@ -84,11 +94,11 @@ def isolated_looper(p: MillParams, number: int) -> MillParams:
     op = trim_mill(p)
     lp, st = p.loopers, p.stands
     tensions = np.concatenate(([p.entry_tension_pa], lp.sigma_ref_pa, [p.exit_tension_pa]))
-    pick_stands = lambda arr: arr[j:j + 2]  # noqa: E731
+    pick_stands = lambda arr: arr[j : j + 2]
     return MillParams(
         strip=replace(p.strip, entry_thickness_m=float(entry_thickness_per_stand(p)[j])),
-        stands=StandParams(st.names[j:j + 2], *(pick_stands(getattr(st, f.name)) for f in fields(st)[1:])),
-        loopers=LooperParams(*(getattr(lp, f.name)[j:j + 1] for f in fields(lp))),
+        stands=StandParams(st.names[j : j + 2], *(pick_stands(getattr(st, f.name)) for f in fields(st)[1:])),
+        loopers=LooperParams(*(getattr(lp, f.name)[j : j + 1] for f in fields(lp))),
         exit_speed_m_s=float(op.strip_exit_speed_m_s[j + 1]),
         entry_tension_pa=float(tensions[j]),
         exit_tension_pa=float(tensions[j + 2]),

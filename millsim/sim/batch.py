@@ -7,8 +7,10 @@ state lives in the batch's arrays, so its events (``set_setpoint``, ``switch_con
 ``lose_angle_sensor``, ...) apply between advances exactly as they do to a run on its own, and a
 member's trajectory is the one it would have alone.
 """
+
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Protocol, Sequence
+from typing import Protocol
 
 import numpy as np
 
@@ -44,12 +46,22 @@ class BatchSimulation:
     events); ``advance`` returns one ``Block`` per member, decimated by ``record_every``.
     """
 
-    def __init__(self, members: Sequence[BatchMember], *, period_s: float = 1e-3, substeps: int = 1,
-                 record_every: int = 1):
+    def __init__(
+        self, members: Sequence[BatchMember], *, period_s: float = 1e-3, substeps: int = 1, record_every: int = 1
+    ):
         if not members:
             raise ScenarioError("members: a batch needs at least one member")
-        self.members = [Simulation(m.params, m.controllers, period_s=period_s, substeps=substeps, cascade=m.cascade,
-                                   record_every=record_every) for m in members]
+        self.members = [
+            Simulation(
+                m.params,
+                m.controllers,
+                period_s=period_s,
+                substeps=substeps,
+                cascade=m.cascade,
+                record_every=record_every,
+            )
+            for m in members
+        ]
         self.tables = [m.disturbances for m in members]
         first = self.members[0]
         for i, (sim, table) in enumerate(zip(self.members, self.tables)):
@@ -82,8 +94,9 @@ class BatchSimulation:
             if sim.status == kernel.OK:
                 block = table.block(self.k, self.k + n_periods)
                 if block.shape != dist.shape[:2]:
-                    raise ScenarioError(f"members.{b}.disturbances: a block of shape {block.shape}, "
-                                        f"expected {dist.shape[:2]}")
+                    raise ScenarioError(
+                        f"members.{b}.disturbances: a block of shape {block.shape}, expected {dist.shape[:2]}"
+                    )
                 dist[:, :, b] = block
         return self.advance_with(dist)
 
@@ -95,13 +108,24 @@ class BatchSimulation:
         """
         n_periods = dist.shape[0]
         if dist.shape[1:] != (self.layout.n_disturbances, self.n_members):
-            raise ScenarioError(f"dist: shape {dist.shape} is not (n_periods, {self.layout.n_disturbances}, "
-                                f"{self.n_members})")
+            raise ScenarioError(
+                f"dist: shape {dist.shape} is not (n_periods, {self.layout.n_disturbances}, {self.n_members})"
+            )
         rec = self.arrays.records(self.k, n_periods, self.record_every)
         status = np.array([sim.status for sim in self.members], dtype=np.int64)
         done = np.zeros(self.n_members, dtype=np.int64)
-        kernel.advance(*self.arrays.kernel_arrays(), self.plant, np.ascontiguousarray(dist, dtype=float), self.period_s,
-                       self.substeps, self.k, self.record_every, rec, status, done)
+        kernel.advance(
+            *self.arrays.kernel_arrays(),
+            self.plant,
+            np.ascontiguousarray(dist, dtype=float),
+            self.period_s,
+            self.substeps,
+            self.k,
+            self.record_every,
+            rec,
+            status,
+            done,
+        )
         blocks, views = [], {}  # views: a chunk's lane_records, by (chunk, records), shared by its members
         for b, sim in enumerate(self.members):
             ks = recorded_periods(sim.k, int(done[b]), self.record_every)

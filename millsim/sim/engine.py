@@ -6,6 +6,7 @@ the state and advances it block by block, so runs, the live mill and tests drive
 events (setpoints, controller switches, faults) are applied between blocks. ``millsim.sim.batch``
 advances many of them together through the same kernel.
 """
+
 import math
 import sys
 from dataclasses import dataclass
@@ -36,9 +37,12 @@ def pack_plant(p: MillParams) -> np.ndarray:
     plant[kernel.P_INV_T_ASR] = 1.0 / st.asr_time_constant_s
     plant[kernel.P_WIDTH] = width
     looper_rows = {
-        kernel.P_ARM: lp.arm_length_m, kernel.P_LIFT0: lp.roll_radius_m - lp.pivot_depth_m,
-        kernel.P_UP_DIST: lp.upstream_distance_m, kernel.P_DOWN_DIST: lp.downstream_distance_m,
-        kernel.P_E_OVER_SPAN: p.strip.youngs_modulus_pa / lp.span_m, kernel.P_INV_INERTIA: 1.0 / lp.inertia_kg_m2,
+        kernel.P_ARM: lp.arm_length_m,
+        kernel.P_LIFT0: lp.roll_radius_m - lp.pivot_depth_m,
+        kernel.P_UP_DIST: lp.upstream_distance_m,
+        kernel.P_DOWN_DIST: lp.downstream_distance_m,
+        kernel.P_E_OVER_SPAN: p.strip.youngs_modulus_pa / lp.span_m,
+        kernel.P_INV_INERTIA: 1.0 / lp.inertia_kg_m2,
         kernel.P_INV_T_ATR: 1.0 / lp.atr_time_constant_s,
         kernel.P_STRIP_WEIGHT: 0.5 * g * rho * lp.span_m * width * lp.arm_length_m,
         kernel.P_LOOPER_WEIGHT: g * lp.mass_kg * lp.cog_distance_m,
@@ -69,13 +73,15 @@ class Bank:
         self.table = table
 
         def matrices(slot, shape):
-            view = table[slot:slot + math.prod(shape), :m].T.reshape((m, *shape))
+            view = table[slot : slot + math.prod(shape), :m].T.reshape((m, *shape))
             assert np.shares_memory(view, table)  # splitting an axis never copies
             return view
 
         self.gain, self.g_proj = matrices(kernel.B_GAIN, (2, 7)), matrices(kernel.B_G_PROJ, (2, 7))
         self.ga, self.gb = matrices(kernel.B_GA, (2, 7)), matrices(kernel.B_GB, (2, 2))  # from set_controller
-        self.sliding, self.rho, self.epsilon = (table[s, :m] for s in (kernel.B_SLIDING, kernel.B_RHO, kernel.B_EPSILON))
+        self.sliding, self.rho, self.epsilon = (
+            table[s, :m] for s in (kernel.B_SLIDING, kernel.B_RHO, kernel.B_EPSILON)
+        )
         self.theta_ref, self.sigma_ref = table[kernel.B_THETA_REF, :m], table[kernel.B_SIGMA_REF, :m]
         self.torque_ff, self.speed_ff = table[kernel.B_TORQUE_FF, :m], table[kernel.B_SPEED_FF, :]
         self.speed_corr_limit = table[kernel.B_SPEED_CORR_LIMIT, :m]
@@ -84,8 +90,12 @@ class Bank:
         self.cascade = table[kernel.B_CASCADE, 0:1]
 
     def set_controller(self, j: int, controller: LooperController) -> None:
-        self.gain[j], self.sliding[j], self.rho[j], self.epsilon[j] = (controller.K, controller.sliding,
-                                                                        controller.rho, controller.epsilon)
+        self.gain[j], self.sliding[j], self.rho[j], self.epsilon[j] = (
+            controller.K,
+            controller.sliding,
+            controller.rho,
+            controller.epsilon,
+        )
         self.g_proj[j] = controller.G
         self.ga[j], self.gb[j] = controller.G @ controller.A, controller.G @ controller.B
 
@@ -187,13 +197,19 @@ def lane_records(rec: np.ndarray, arrays: EngineArrays, c: int, count: int) -> t
     n, width = arrays.n_stands, arrays.width
     n_states, n_inputs, m = 5 * n - 4, 2 * n - 1, n - 1
     lanes = rec[c, :count].reshape(count, rec.shape[-1] // width, width).transpose(2, 0, 1)
-    outputs = lanes[..., n_states + n_inputs:].reshape(width, count, 3, 2, m).transpose(0, 1, 2, 4, 3)
-    return (lanes[..., :n_states], lanes[..., n_states:n_states + n_inputs], outputs[:, :, 0], outputs[:, :, 1],
-            outputs[:, :, 2])
+    outputs = lanes[..., n_states + n_inputs :].reshape(width, count, 3, 2, m).transpose(0, 1, 2, 4, 3)
+    return (
+        lanes[..., :n_states],
+        lanes[..., n_states : n_states + n_inputs],
+        outputs[:, :, 0],
+        outputs[:, :, 1],
+        outputs[:, :, 2],
+    )
 
 
-def member_block(views: tuple[np.ndarray, ...], lane: int, ks: np.ndarray, bank: Bank,
-                 tile_references: bool = True) -> Block:
+def member_block(
+    views: tuple[np.ndarray, ...], lane: int, ks: np.ndarray, bank: Bank, tile_references: bool = True
+) -> Block:
     """The Block of member ``lane`` of a chunk's ``lane_records`` (views of them), recorded at periods
     ``ks``. The references are tiled, or read-only rows of one copy."""
     x, u, u0, u1, s = (v[lane] for v in views)
@@ -202,7 +218,7 @@ def member_block(views: tuple[np.ndarray, ...], lane: int, ks: np.ndarray, bank:
         return Block(ks, x, u, u0, u1, s, *(np.tile(a, (ks.size, 1)) for a in refs))
     held = _held(np.concatenate(refs), ks.size)  # one copy of the values during the block
     m, n = bank.theta_ref.size, bank.speed_ff.size
-    return Block(ks, x, u, u0, u1, s, held[:, :m], held[:, m:2 * m], held[:, 2 * m:2 * m + n], held[:, 2 * m + n:])
+    return Block(ks, x, u, u0, u1, s, held[:, :m], held[:, m : 2 * m], held[:, 2 * m : 2 * m + n], held[:, 2 * m + n :])
 
 
 class Simulation:
@@ -212,8 +228,16 @@ class Simulation:
     them); a Block's records are views of its advance's buffer (``EngineArrays.records``).
     """
 
-    def __init__(self, p: MillParams, controllers: list[LooperController], *, period_s: float = 1e-3,
-                 substeps: int = 1, cascade: bool = False, record_every: int = 1):
+    def __init__(
+        self,
+        p: MillParams,
+        controllers: list[LooperController],
+        *,
+        period_s: float = 1e-3,
+        substeps: int = 1,
+        cascade: bool = False,
+        record_every: int = 1,
+    ):
         if len(controllers) != p.n_loopers:
             raise ScenarioError(f"controllers: {len(controllers)} given for {p.n_loopers} loopers")
         self.params = p
@@ -275,9 +299,18 @@ class Simulation:
         n = dist.shape[0]
         rec = self._arrays.records(self.k, n, self.record_every)
         status, done = np.zeros(1, dtype=np.int64), np.zeros(1, dtype=np.int64)
-        kernel.advance(*self._arrays.kernel_arrays(), self.plant,
-                       np.ascontiguousarray(dist, dtype=float).reshape(n, lay.n_disturbances, 1), self.period_s,
-                       self.substeps, self.k, self.record_every, rec, status, done)
+        kernel.advance(
+            *self._arrays.kernel_arrays(),
+            self.plant,
+            np.ascontiguousarray(dist, dtype=float).reshape(n, lay.n_disturbances, 1),
+            self.period_s,
+            self.substeps,
+            self.k,
+            self.record_every,
+            rec,
+            status,
+            done,
+        )
         ks = recorded_periods(self.k, int(done[0]), self.record_every)
         block = member_block(lane_records(rec, self._arrays, 0, ks.size), 0, ks, self.bank)
         self.k += int(done[0])
@@ -288,8 +321,10 @@ class Simulation:
 
     def looper_index(self, number: int) -> int:
         if number not in self.params.looper_numbers:
-            raise SetpointError(f"looper: {number} is not a looper of this mill "
-                                f"({self.params.looper_numbers[0]}..{self.params.looper_numbers[-1]})")
+            raise SetpointError(
+                f"looper: {number} is not a looper of this mill "
+                f"({self.params.looper_numbers[0]}..{self.params.looper_numbers[-1]})"
+            )
         return number - self.params.first_looper
 
     def set_setpoint(self, number: int, theta_rad: float | None = None, sigma_pa: float | None = None) -> None:
@@ -308,7 +343,7 @@ class Simulation:
         """Bumpless switch: the new controller's integrators start where its output equals the old output."""
         j = self.looper_index(number)
         xj = kernel.looper_state(self.x, self.cs, self.bank, j)
-        u_last = self.cs[j, kernel.CS_ULAST:kernel.CS_ULAST + 2]
+        u_last = self.cs[j, kernel.CS_ULAST : kernel.CS_ULAST + 2]
         K = controller.K
         rest = u_last - K[:, [1, 2, 4, 5, 6]] @ xj[[1, 2, 4, 5, 6]]
         qp = np.linalg.lstsq(K[:, [0, 3]], rest, rcond=None)[0]

@@ -37,6 +37,7 @@ vectorises, unlike calls into libm (numba has no SVML with this llvmlite); the n
 well inside pi/4, needs only the cosine kernel (``_cos_neutral``). Disturbances are held over
 a control period (zero-order hold, like the controller output).
 """
+
 import math
 
 import numba as nb
@@ -47,15 +48,30 @@ from millsim.units import PAPER_INPUT_SI_PER_UNIT, PAPER_STATE_SI_PER_UNIT
 # Fast-math for FMA contraction and reciprocals only: no "nnan"/"ninf" (the divergence check needs
 # isfinite) and no "reassoc" (it would cancel the compensated sum in _sincos). error_model="numpy"
 # makes x/0 inf as in the numpy reference and keeps zero-division checks out of the SIMD loops.
-JIT = dict(cache=True, fastmath={"contract", "nsz", "arcp"}, error_model="numpy")
+JIT = {"cache": True, "fastmath": {"contract", "nsz", "arcp"}, "error_model": "numpy"}
 
 ROW = 72  # floats per row of a chunk: stands * members per chunk, padded to PAD, must fit (7 x 10 + 2)
 PAD = 8  # loops over a row run to a multiple of this (a vector width times LLVM's interleave)
 
 # --- plant table: plant[row, stand]; looper rows use the first n - 1 columns -------------------------
-(P_ENTRY_H, P_EXIT_H, P_ROLL_RADIUS, P_RESISTANCE, P_INV_T_ASR, P_WIDTH,
- P_ARM, P_LIFT0, P_UP_DIST, P_DOWN_DIST, P_E_OVER_SPAN, P_INV_INERTIA, P_INV_T_ATR, P_STRIP_WEIGHT,
- P_LOOPER_WEIGHT, P_BOUNDARY_TENSION) = range(16)
+(
+    P_ENTRY_H,
+    P_EXIT_H,
+    P_ROLL_RADIUS,
+    P_RESISTANCE,
+    P_INV_T_ASR,
+    P_WIDTH,
+    P_ARM,
+    P_LIFT0,
+    P_UP_DIST,
+    P_DOWN_DIST,
+    P_E_OVER_SPAN,
+    P_INV_INERTIA,
+    P_INV_T_ATR,
+    P_STRIP_WEIGHT,
+    P_LOOPER_WEIGHT,
+    P_BOUNDARY_TENSION,
+) = range(16)
 PLANT_ROWS = 16
 # P_ENTRY_H: undisturbed entry gauge (transfer bar, then the exit gauge upstream); P_LIFT0 = R_r - H_1;
 # P_STRIP_WEIGHT * h_j + P_LOOPER_WEIGHT is the gravity torque per cos(theta); P_BOUNDARY_TENSION
@@ -65,8 +81,21 @@ PLANT_ROWS = 16
 # uses column 0 ----------------------------------------------------------------------------------------
 B_GAIN, B_G_PROJ = 0, 14  # K (2x7), G (2x7), row-major
 B_GA, B_GB = 28, 42  # G A (2x7) and G B (2x2): all the surface needs of the nominal model (A, B)
-(B_SLIDING, B_RHO, B_EPSILON, B_THETA_REF, B_SIGMA_REF, B_TORQUE_FF, B_SPEED_FF, B_SPEED_CORR_LIMIT,
- B_TORQUE_MIN, B_TORQUE_MAX, B_ANGLE_LOST, B_SIGMA_BIAS, B_CASCADE) = range(46, 59)
+(
+    B_SLIDING,
+    B_RHO,
+    B_EPSILON,
+    B_THETA_REF,
+    B_SIGMA_REF,
+    B_TORQUE_FF,
+    B_SPEED_FF,
+    B_SPEED_CORR_LIMIT,
+    B_TORQUE_MIN,
+    B_TORQUE_MAX,
+    B_ANGLE_LOST,
+    B_SIGMA_BIAS,
+    B_CASCADE,
+) = range(46, 59)
 BANK_SLOTS = 59
 
 # --- controller state of a member: cs[column, looper] -------------------------------------------------
@@ -121,7 +150,7 @@ def _padded(count):
     return -(-count // PAD) * PAD
 
 
-_PIO2_1, _PIO2_2, _PIO2_3 = 1.57079632673412561417e+00, 6.07710050630396597660e-11, 2.02226624871116645580e-21
+_PIO2_1, _PIO2_2, _PIO2_3 = 1.57079632673412561417e00, 6.07710050630396597660e-11, 2.02226624871116645580e-21
 _S1, _S2, _S3 = -1.66666666666666324348e-01, 8.33333333332248946124e-03, -1.98412698298579493134e-04
 _S4, _S5, _S6 = 2.75573137070700676789e-06, -2.50507602534068634195e-08, 1.58969099521155010221e-10
 _C1, _C2, _C3 = 4.16666666666666019037e-02, -1.38888888888741095749e-03, 2.48015872894767294178e-05
@@ -179,6 +208,7 @@ def _rotate(s0, c0, delta):
 
 # --- layouts ----------------------------------------------------------------------------------------------
 
+
 @nb.njit(**JIT)
 def _to_working(xp, n, width, xw):
     """Working rows ``xw`` of a chunk from its public state ``xp`` (n_states, width), flattened."""
@@ -213,6 +243,7 @@ def _plant_rows(plant, width, rows):
 
 # --- the plant ------------------------------------------------------------------------------------------
 
+
 @nb.njit(**JIT)
 def _gauge_terms(plant, d, width, terms):
     """The terms of a chunk that depend only on this period's gauges and resistances (``d`` as below)."""
@@ -227,8 +258,9 @@ def _gauge_terms(plant, d, width, terms):
             entry = plant[P_ENTRY_H, i] + (d[dh + q - width] if i > 0 else 0.0)
             red = (entry - h) / entry
             root_h_r = math.sqrt(h / plant[P_ROLL_RADIUS, i])
-            terms[_at(T_BASE, q)] = (0.5 * math.atan(math.sqrt(red / (1.0 - red)))
-                                     + math.pi / 8.0 * math.log(1.0 - red) * root_h_r)
+            terms[_at(T_BASE, q)] = (
+                0.5 * math.atan(math.sqrt(red / (1.0 - red))) + math.pi / 8.0 * math.log(1.0 - red) * root_h_r
+            )
             terms[_at(T_TENSION_GAIN, q)] = 0.5 * root_h_r / (plant[P_RESISTANCE, i] + d[dk + q])
             if i < m:
                 terms[_at(T_SECTION, q)] = h * plant[P_WIDTH, i]
@@ -260,7 +292,9 @@ def _update_gauge_terms(plant, d, width, terms):
     changed = 0
     for q in range(nw):
         # true for the NaN that marks terms never computed, too; as integers, which LLVM ORs a vector at a time
-        changed |= np.int64(terms[_at(T_SEEN_DH, q)] != d[_u(dh + q)]) | np.int64(terms[_at(T_SEEN_DK, q)] != d[_u(dk + q)])
+        changed |= np.int64(terms[_at(T_SEEN_DH, q)] != d[_u(dh + q)]) | np.int64(
+            terms[_at(T_SEEN_DK, q)] != d[_u(dk + q)]
+        )
     if changed:
         _gauge_terms(plant, d, width, terms)
 
@@ -283,10 +317,21 @@ def _stage(xin, d, uw, terms, pl, n, width, scratch, x0, acc, xnext, c, first, l
     for q in range(mw):
         tension[_u(width + q)] = xin[_at(X_SIGMA, q)]
     for q in range(_padded(nw)):
-        cos_phi = _cos_neutral(terms[_at(T_BASE, q)] + terms[_at(T_TENSION_GAIN, q)] * (tension[_u(width + q)] - tension[q]))
+        cos_phi = _cos_neutral(
+            terms[_at(T_BASE, q)] + terms[_at(T_TENSION_GAIN, q)] * (tension[_u(width + q)] - tension[q])
+        )
         slip1[q] = 1.0 / (cos_phi * cos_phi)  # 1 + S_f
-        _fold(X_SPEED, q, (uw[_at(U_SPEED, q)] + d[_u(3 * mw + q)] - xin[_at(X_SPEED, q)]) * pl[_at(P_INV_T_ASR, q)],
-              x0, acc, xnext, c, first, last)
+        _fold(
+            X_SPEED,
+            q,
+            (uw[_at(U_SPEED, q)] + d[_u(3 * mw + q)] - xin[_at(X_SPEED, q)]) * pl[_at(P_INV_T_ASR, q)],
+            x0,
+            acc,
+            xnext,
+            c,
+            first,
+            last,
+        )
     if first:
         for q in range(_padded(mw)):
             sin0[q], cos0[q] = _sincos(xin[_at(X_THETA, q)])
@@ -306,15 +351,25 @@ def _stage(xin, d, uw, terms, pl, n, width, scratch, x0, acc, xnext, c, first, l
         f3 = arm * ((st * x2 + ct * lift) * l1 + (ct * lift - st * x1) * l2) / (l1 * l2)
         load = sigma * terms[_at(T_SECTION, q)] * f3 + terms[_at(T_WEIGHT, q)] * ct
         # (1 - S_b^{j+1}) V_{j+1} = (h_{j+1}/h_j)(1 + S_f^{j+1}) V_{j+1}
-        gap = (slip1[q] * xin[_at(X_SPEED, q)]
-               - terms[_at(T_RATIO, q)] * slip1[_u(width + q)] * xin[_at(X_SPEED, width + q)]
-               + d[_u(mw + q)])
+        gap = (
+            slip1[q] * xin[_at(X_SPEED, q)]
+            - terms[_at(T_RATIO, q)] * slip1[_u(width + q)] * xin[_at(X_SPEED, width + q)]
+            + d[_u(mw + q)]
+        )
         _fold(X_THETA, q, omega, x0, acc, xnext, c, first, last)
-        _fold(X_OMEGA, q, (torque - load + d[_u(q)]) * pl[_at(P_INV_INERTIA, q)],
-              x0, acc, xnext, c, first, last)
+        _fold(X_OMEGA, q, (torque - load + d[_u(q)]) * pl[_at(P_INV_INERTIA, q)], x0, acc, xnext, c, first, last)
         _fold(X_SIGMA, q, pl[_at(P_E_OVER_SPAN, q)] * (f3 * omega - gap), x0, acc, xnext, c, first, last)
-        _fold(X_TORQUE, q, (uw[_at(U_TORQUE, q)] + d[_u(2 * mw + q)] - torque) * pl[_at(P_INV_T_ATR, q)],
-              x0, acc, xnext, c, first, last)
+        _fold(
+            X_TORQUE,
+            q,
+            (uw[_at(U_TORQUE, q)] + d[_u(2 * mw + q)] - torque) * pl[_at(P_INV_T_ATR, q)],
+            x0,
+            acc,
+            xnext,
+            c,
+            first,
+            last,
+        )
 
 
 @nb.njit(inline="always", **JIT)
@@ -343,6 +398,7 @@ def _rk4_step(x, d, uw, terms, pl, n, width, dt, stage_a, stage_b, acc, scratch)
 
 # --- the controllers --------------------------------------------------------------------------------------
 
+
 @nb.njit(**JIT)
 def _control(xw, csc, bankc, period, width, mw, uw):
     """Sample every looper controller of a chunk once and write the actuator references ``uw``.
@@ -367,13 +423,20 @@ def _control(xw, csc, bankc, period, width, mw, uw):
 
 
 @nb.njit(inline="always", **JIT)
-def _augmented_state(q_int, theta, omega, p_int, sigma, torque, speed, theta_ref, sigma_ref, sigma_bias, torque_ff,
-                     speed_ff):
+def _augmented_state(
+    q_int, theta, omega, p_int, sigma, torque, speed, theta_ref, sigma_ref, sigma_bias, torque_ff, speed_ff
+):
     """The augmented deviation state of a looper in the paper's units, [q, theta, omega, p, sigma, T_u, V_R]
     (eq 21), from the integrators, the (estimated) angle, the measurements and the references."""
-    return (q_int, (theta - theta_ref) / _STATE_UNIT[1], omega / _STATE_UNIT[2], p_int,
-            (sigma + sigma_bias - sigma_ref) / _STATE_UNIT[4], (torque - torque_ff) / _STATE_UNIT[5],
-            (speed - speed_ff) / _STATE_UNIT[6])
+    return (
+        q_int,
+        (theta - theta_ref) / _STATE_UNIT[1],
+        omega / _STATE_UNIT[2],
+        p_int,
+        (sigma + sigma_bias - sigma_ref) / _STATE_UNIT[4],
+        (torque - torque_ff) / _STATE_UNIT[5],
+        (speed - speed_ff) / _STATE_UNIT[6],
+    )
 
 
 @nb.njit(inline="always", **JIT)
@@ -383,9 +446,19 @@ def _sample(xw, csc, bankc, width, q):
     if bankc[_at(B_ANGLE_LOST, q)] == 0.0:
         csc[_at(CS_THETA_EST, q)] = xw[_at(X_THETA, q)]
     return _augmented_state(
-        csc[_at(CS_Q, q)], csc[_at(CS_THETA_EST, q)], xw[_at(X_OMEGA, q)], csc[_at(CS_P, q)], xw[_at(X_SIGMA, q)],
-        xw[_at(X_TORQUE, q)], xw[_at(X_SPEED, q)], bankc[_at(B_THETA_REF, q)], bankc[_at(B_SIGMA_REF, q)],
-        bankc[_at(B_SIGMA_BIAS, q)], bankc[_at(B_TORQUE_FF, q)], bankc[_at(B_SPEED_FF, q)])
+        csc[_at(CS_Q, q)],
+        csc[_at(CS_THETA_EST, q)],
+        xw[_at(X_OMEGA, q)],
+        csc[_at(CS_P, q)],
+        xw[_at(X_SIGMA, q)],
+        xw[_at(X_TORQUE, q)],
+        xw[_at(X_SPEED, q)],
+        bankc[_at(B_THETA_REF, q)],
+        bankc[_at(B_SIGMA_REF, q)],
+        bankc[_at(B_SIGMA_BIAS, q)],
+        bankc[_at(B_TORQUE_FF, q)],
+        bankc[_at(B_SPEED_FF, q)],
+    )
 
 
 @nb.njit(**JIT)
@@ -421,7 +494,9 @@ def _looper_outputs(xw, csc, bankc, period, width, mw, uw):
         u1a = gain * s0 if sliding else 0.0
         u1b = gain * s1 if sliding else 0.0
         torque_ff = bankc[_at(B_TORQUE_FF, q)]
-        torque = min(max(torque_ff + (k0 + u1a) * _INPUT_UNIT[0], bankc[_at(B_TORQUE_MIN, q)]), bankc[_at(B_TORQUE_MAX, q)])
+        torque = min(
+            max(torque_ff + (k0 + u1a) * _INPUT_UNIT[0], bankc[_at(B_TORQUE_MIN, q)]), bankc[_at(B_TORQUE_MAX, q)]
+        )
         limit = bankc[_at(B_SPEED_CORR_LIMIT, q)]
         corr = min(max((k1 + u1b) * _INPUT_UNIT[1], -limit), limit)
         uw[_at(U_TORQUE, q)] = torque
@@ -449,20 +524,21 @@ def _sample_states(xw, csc, bankc, width, mw, out):
 
 # --- one mill outside the engine (the solve_ivp reference, tests, events) ------------------------------
 
+
 def _row_layout(per_member: np.ndarray, width: int) -> np.ndarray:
     """Rows (n_rows, ROW) of a chunk from a per-member table (n_rows, columns[, members]); spare members
     repeat the last one."""
     table = per_member if per_member.ndim == 3 else per_member[..., None]
     table = table[..., np.minimum(np.arange(width), table.shape[-1] - 1)]
     rows = np.zeros((table.shape[0], ROW))
-    rows[:, :table.shape[1] * width] = table.reshape(table.shape[0], -1)
+    rows[:, : table.shape[1] * width] = table.reshape(table.shape[0], -1)
     return rows.reshape(-1)
 
 
 def member_columns(rows: np.ndarray, n_columns: int, width: int, b: int = 0) -> np.ndarray:
     """The per-member table (n_rows, n_columns) of member ``b`` of a chunk's rows (a view: writing it writes
     the rows)."""
-    return rows.reshape(-1, ROW)[:, :n_columns * width].reshape(-1, n_columns, width)[..., b]
+    return rows.reshape(-1, ROW)[:, : n_columns * width].reshape(-1, n_columns, width)[..., b]
 
 
 def _working_state(x, n, width):
@@ -475,8 +551,22 @@ def _working_state(x, n, width):
 @nb.njit(**JIT)
 def _derivative(xw, d, uw, terms, pl, n, width, out):
     """dx/dt of a chunk in working rows: a stage with x0 = 0 and c = 1 (exact: 0 + 1 k = k)."""
-    _stage(xw, d, uw, terms, pl, n, width, np.empty(STAGE_SCRATCH), np.zeros_like(xw), np.zeros_like(xw), out, 1.0,
-           True, False)
+    _stage(
+        xw,
+        d,
+        uw,
+        terms,
+        pl,
+        n,
+        width,
+        np.empty(STAGE_SCRATCH),
+        np.zeros_like(xw),
+        np.zeros_like(xw),
+        out,
+        1.0,
+        True,
+        False,
+    )
 
 
 def plant_rhs(x, u, d, plant, out):
@@ -495,18 +585,18 @@ def plant_rhs(x, u, d, plant, out):
         members = np.minimum(np.arange(b0, b0 + width), n_members - 1)
         xw = _working_state(x[:, members], n, width)
         uw = np.zeros(U_ROWS * ROW)
-        uw[U_TORQUE * ROW:U_TORQUE * ROW + m * width] = u[:m, members].reshape(-1)
-        uw[U_SPEED * ROW:U_SPEED * ROW + n * width] = u[m:, members].reshape(-1)
+        uw[U_TORQUE * ROW : U_TORQUE * ROW + m * width] = u[:m, members].reshape(-1)
+        uw[U_SPEED * ROW : U_SPEED * ROW + n * width] = u[m:, members].reshape(-1)
         terms = np.full(T_ROWS * ROW, np.nan)
         dc = np.zeros(d.shape[0] * width + PAD)  # the padded loops read up to PAD past the end
-        dc[:d.shape[0] * width] = d[:, members].reshape(-1)
+        dc[: d.shape[0] * width] = d[:, members].reshape(-1)
         _update_gauge_terms(plant, dc, width, terms)
         k = np.zeros_like(xw)
         _derivative(xw, dc, uw, terms, pl, n, width, k)
         chunk_out = np.empty(n_states * width)
         _to_public(k, n, width, chunk_out)
         real = min(width, n_members - b0)
-        out[:, b0:b0 + real] = chunk_out.reshape(n_states, width)[:, :real]
+        out[:, b0 : b0 + real] = chunk_out.reshape(n_states, width)[:, :real]
 
 
 def control_step(x, cs, bank, period, u, u0_out, u1_out, s_out):
@@ -521,8 +611,8 @@ def control_step(x, cs, bank, period, u, u0_out, u1_out, s_out):
     uw = np.zeros(U_ROWS * ROW)
     _control(xw, csc, bankc, float(period), 1, m, uw)
     cs[...] = member_columns(csc, m, 1).T
-    u[:m], u[m:] = uw[U_TORQUE * ROW:U_TORQUE * ROW + m], uw[U_SPEED * ROW:U_SPEED * ROW + m + 1]
-    u0_out[...], u1_out[...], s_out[...] = cs[:, CS_U0:CS_U0 + 2], cs[:, CS_U1:CS_U1 + 2], cs[:, CS_S:CS_S + 2]
+    u[:m], u[m:] = uw[U_TORQUE * ROW : U_TORQUE * ROW + m], uw[U_SPEED * ROW : U_SPEED * ROW + m + 1]
+    u0_out[...], u1_out[...], s_out[...] = cs[:, CS_U0 : CS_U0 + 2], cs[:, CS_U1 : CS_U1 + 2], cs[:, CS_S : CS_S + 2]
 
 
 def looper_state(x, cs, bank, j):
@@ -536,6 +626,7 @@ def looper_state(x, cs, bank, j):
 
 
 # --- the loop ------------------------------------------------------------------------------------------------
+
 
 def record_size(n_stands: int) -> int:
     """Floats per member in a record: state, references, then u0, u1, s by looper (paper units)."""
@@ -611,8 +702,29 @@ def _mirror_spare_members(rows, width, real):
 
 
 @nb.njit(**JIT)
-def _advance_chunk(xw, csc, bankc, terms, hold_x, hold_cs, plant, pl, dist, k0, k1, b0, width, period, substeps,
-                   k_offset, record_every, rec, status, done, scratch):
+def _advance_chunk(
+    xw,
+    csc,
+    bankc,
+    terms,
+    hold_x,
+    hold_cs,
+    plant,
+    pl,
+    dist,
+    k0,
+    k1,
+    b0,
+    width,
+    period,
+    substeps,
+    k_offset,
+    record_every,
+    rec,
+    status,
+    done,
+    scratch,
+):
     """Run the members ``b0 ...`` of one chunk through periods ``k0 <= k < k1`` of ``dist``, recording
     into ``rec`` (n_rec, record_size * width); returns whether any of them still runs."""
     uw, stage_a, stage_b, acc, work, d = scratch
@@ -657,8 +769,14 @@ def advance(x, cs, bank, plant, dist, period, substeps, k_offset, record_every, 
     n_work = X_ROWS * ROW
     xw, hold_x = np.zeros((n_chunks, n_work)), np.zeros((n_chunks, n_work))
     terms, hold_cs = np.full((n_chunks, T_ROWS * ROW), np.nan), cs.copy()
-    scratch = (np.zeros(U_ROWS * ROW), np.zeros(n_work), np.zeros(n_work), np.zeros(n_work), np.zeros(STAGE_SCRATCH),
-               np.zeros(dist.shape[1] * width + PAD))  # the padded loops read up to PAD past the end
+    scratch = (
+        np.zeros(U_ROWS * ROW),
+        np.zeros(n_work),
+        np.zeros(n_work),
+        np.zeros(n_work),
+        np.zeros(STAGE_SCRATCH),
+        np.zeros(dist.shape[1] * width + PAD),
+    )  # the padded loops read up to PAD past the end
     running = np.zeros(n_chunks, dtype=np.bool_)
     done[:] = 0
     for c in range(n_chunks):
@@ -677,9 +795,29 @@ def advance(x, cs, bank, plant, dist, period, substeps, k_offset, record_every, 
     for k0 in range(0, dist.shape[0], tile):
         for c in range(n_chunks):
             if running[c]:
-                running[c] = _advance_chunk(xw[c], cs[c], bank[c], terms[c], hold_x[c], hold_cs[c], plant, pl, dist,
-                                            k0, min(k0 + tile, dist.shape[0]), c * width, width, period, substeps,
-                                            k_offset, record_every, rec[c], status, done, scratch)
+                running[c] = _advance_chunk(
+                    xw[c],
+                    cs[c],
+                    bank[c],
+                    terms[c],
+                    hold_x[c],
+                    hold_cs[c],
+                    plant,
+                    pl,
+                    dist,
+                    k0,
+                    min(k0 + tile, dist.shape[0]),
+                    c * width,
+                    width,
+                    period,
+                    substeps,
+                    k_offset,
+                    record_every,
+                    rec[c],
+                    status,
+                    done,
+                    scratch,
+                )
     for c in range(n_chunks):
         for b in range(min(width, n_members - c * width)):
             if status[c * width + b] != OK:

@@ -4,6 +4,7 @@ Used to verify the engine (tests) and as its peer in ``benchmarks/engine.py``. T
 engine's own (``kernel.control_step``), sampled at the same instants; only the plant integration
 between samples differs: an adaptive solver at tight tolerance on ``millsim.physics.mill.rhs``.
 """
+
 import numpy as np
 from scipy.integrate import solve_ivp
 
@@ -12,9 +13,13 @@ from millsim.sim import kernel
 from millsim.sim.engine import Simulation
 
 
-def integrate_reference(sim: Simulation, dist: np.ndarray, *, method: str = "DOP853", rtol: float = 1e-10,
-                        atol_scale: float = 1e-12) -> np.ndarray:
-    """Advance ``sim`` (state, controller state) through ``dist`` with solve_ivp; returns the state at each period start."""
+def integrate_reference(
+    sim: Simulation, dist: np.ndarray, *, method: str = "DOP853", rtol: float = 1e-10, atol_scale: float = 1e-12
+) -> np.ndarray:
+    """Advance ``sim`` (state, controller state) through ``dist`` with solve_ivp.
+
+    Returns the state at each period start.
+    """
     lay = sim.layout
     m = lay.n_loopers
     u = np.empty(lay.n_inputs)
@@ -25,8 +30,9 @@ def integrate_reference(sim: Simulation, dist: np.ndarray, *, method: str = "DOP
         kernel.control_step(sim.x, sim.cs, sim.bank, sim.period_s, u, u0, u1, s)
         states[k] = sim.x
         t0 = sim.k * sim.period_s
-        sol = solve_ivp(rhs, (t0, t0 + sim.period_s), sim.x, method=method, rtol=rtol, atol=atol,
-                        args=(u.copy(), d, sim.params))
+        sol = solve_ivp(
+            rhs, (t0, t0 + sim.period_s), sim.x, method=method, rtol=rtol, atol=atol, args=(u.copy(), d, sim.params)
+        )
         sim.x[:] = sol.y[:, -1]
         sim.k += 1
     return states

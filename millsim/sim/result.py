@@ -1,4 +1,5 @@
 """The outcome of a simulation run: time series in SI plus what the controllers did."""
+
 from dataclasses import dataclass, field
 
 import numpy as np

@@ -4,9 +4,9 @@
 tests do this, so a bad setting fails before uvicorn starts); without ``runtime`` the app's lifespan
 starts and stops one.
 """
+
 import asyncio
 from contextlib import asynccontextmanager
-from typing import Optional
 
 from fastapi import FastAPI, HTTPException, Request, status
 from fastapi.exceptions import RequestValidationError
@@ -19,11 +19,15 @@ from services.live import MillBusy
 from services.server import Runtime, UnknownSchedule
 from services.settings import Settings
 
-STATUS_OF = ((UnknownRun, status.HTTP_404_NOT_FOUND), (UnknownSchedule, status.HTTP_404_NOT_FOUND),
-             (MillBusy, status.HTTP_409_CONFLICT), (QueueFull, status.HTTP_503_SERVICE_UNAVAILABLE))
+STATUS_OF = (
+    (UnknownRun, status.HTTP_404_NOT_FOUND),
+    (UnknownSchedule, status.HTTP_404_NOT_FOUND),
+    (MillBusy, status.HTTP_409_CONFLICT),
+    (QueueFull, status.HTTP_503_SERVICE_UNAVAILABLE),
+)
 
 
-def create_app(settings: Settings, runtime: Optional[Runtime] = None) -> FastAPI:
+def create_app(settings: Settings, runtime: Runtime | None = None) -> FastAPI:
     @asynccontextmanager
     async def lifespan(app: FastAPI):
         owned = runtime is None
@@ -38,9 +42,13 @@ def create_app(settings: Settings, runtime: Optional[Runtime] = None) -> FastAPI
 
     from importlib import metadata
 
-    app = FastAPI(title="millsim", version=metadata.version("millsim"), lifespan=lifespan,
-                  description="Hot strip finishing mill simulator: the live mill, schedules and batch runs. "
-                              "Units are in the field names; every refusal is one line in `detail`.")
+    app = FastAPI(
+        title="millsim",
+        version=metadata.version("millsim"),
+        lifespan=lifespan,
+        description="Hot strip finishing mill simulator: the live mill, schedules and batch runs. "
+        "Units are in the field names; every refusal is one line in `detail`.",
+    )
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
     app.add_exception_handler(MillsimError, _millsim_error)
     app.add_exception_handler(RequestValidationError, _validation_error)
@@ -64,7 +72,8 @@ def one_line(errors) -> str:
         loc = loc[1:]
     more = len(errors) - 1
     return f"{'.'.join(loc) or 'body'}: {err['msg'].removeprefix('Value error, ')}" + (
-        f" (and {more} more)" if more else "")
+        f" (and {more} more)" if more else ""
+    )
 
 
 async def _validation_error(request: Request, exc: RequestValidationError) -> JSONResponse:

@@ -1,4 +1,5 @@
 """Dependencies of the routes: the runtime's parts as ``Annotated`` aliases, and the token check."""
+
 import hmac
 from typing import Annotated
 
@@ -46,8 +47,11 @@ def require_token(request: Request, settings: SettingsDep) -> None:
         return
     scheme, _, given = request.headers.get("authorization", "").partition(" ")
     if scheme.lower() != "bearer" or not hmac.compare_digest(given.strip().encode(), token.encode()):
-        raise HTTPException(status.HTTP_401_UNAUTHORIZED, "authorization: a Bearer token is required "
-                            "(MILLSIM_API_TOKEN is set on this server)", headers={"WWW-Authenticate": "Bearer"})
+        raise HTTPException(
+            status.HTTP_401_UNAUTHORIZED,
+            "authorization: a Bearer token is required (MILLSIM_API_TOKEN is set on this server)",
+            headers={"WWW-Authenticate": "Bearer"},
+        )
 
 
 Mutating = Depends(require_token)

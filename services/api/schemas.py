@@ -1,5 +1,6 @@
 """Request and response models of the REST API, one family per resource; units in field names."""
-from typing import Any, Literal, Optional, Union
+
+from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
@@ -20,6 +21,7 @@ class Problem(BaseModel):
 
 # --- schedules -------------------------------------------------------------------------------------------
 
+
 class SchedulePublic(BaseModel):
     id: str
     name: str
@@ -35,11 +37,12 @@ class ScheduleDetail(SchedulePublic):
 
 # --- the live mill ---------------------------------------------------------------------------------------
 
+
 class SetpointUpdate(_Request):
     """New references of one looper; either or both."""
 
-    theta_deg: Optional[float] = Field(None, description="angle reference, deg")
-    sigma_mpa: Optional[float] = Field(None, description="tension reference, MPa")
+    theta_deg: float | None = Field(None, description="angle reference, deg")
+    sigma_mpa: float | None = Field(None, description="tension reference, MPa")
 
     @model_validator(mode="after")
     def _one_given(self):
@@ -68,8 +71,8 @@ class ControllerAccepted(BaseModel):
 class CoilChange(_Request):
     """A coil change: a stored schedule (or one inline) and the looper controllers to synthesise for it."""
 
-    schedule_id: Optional[str] = Field(None, description="id from POST /schedules, or a file name in schedules/")
-    schedule: Optional[dict[str, Any]] = Field(None, description="an inline schedule document")
+    schedule_id: str | None = Field(None, description="id from POST /schedules, or a file name in schedules/")
+    schedule: dict[str, Any] | None = Field(None, description="an inline schedule document")
     controller: ControllerName = "ismc-hinf"
     loopers: dict[int, ControllerName] = Field(default_factory=dict, description="controller overrides by looper")
 
@@ -90,8 +93,8 @@ class CoilAccepted(BaseModel):
 class LooperState(BaseModel):
     looper: int
     controller: str
-    theta_deg: Optional[float]
-    sigma_mpa: Optional[float]
+    theta_deg: float | None
+    sigma_mpa: float | None
     theta_ref_deg: float
     sigma_ref_mpa: float
     theta_min_deg: float
@@ -101,16 +104,16 @@ class LooperState(BaseModel):
 class StandState(BaseModel):
     stand: int
     name: str
-    speed_m_s: Optional[float]
+    speed_m_s: float | None
 
 
 class LagSummary(BaseModel):
     """Wall minus simulated time at the end of each block, over the last minute or so, ms."""
 
-    last: Optional[float]
-    p50: Optional[float]
-    p99: Optional[float]
-    max: Optional[float]
+    last: float | None
+    p50: float | None
+    p99: float | None
+    max: float | None
     blocks: int
 
 
@@ -131,9 +134,9 @@ class MillState(BaseModel):
     mill: str
     status: Literal["rolling", "synthesizing", "stopped"]
     rolling: bool
-    coil: Optional[int]
-    t_s: Optional[float] = Field(description="simulated time of the coil, s")
-    schedule: Optional[dict[str, Any]]
+    coil: int | None
+    t_s: float | None = Field(description="simulated time of the coil, s")
+    schedule: dict[str, Any] | None
     telemetry_rate_hz: float
     block_s: float
     lag_ms: LagSummary
@@ -141,22 +144,24 @@ class MillState(BaseModel):
     faults: int
     pending: dict[str, Any]
     telemetry: TelemetryCounters
-    archive: Optional[dict[str, Any]]
-    last_error: Optional[str]
+    archive: dict[str, Any] | None
+    last_error: str | None
     loopers: list[LooperState]
     stands: list[StandState]
 
 
 # --- batch runs ------------------------------------------------------------------------------------------
 
+
 class RunCreate(_Request):
     """A scenario by name (a file of schedules/scenarios/) or inline, run under each of its controller sets."""
 
-    scenario: Union[str, dict[str, Any]]
-    schedule: Optional[str] = Field(None, description="stored schedule id or schedules/ file name; default: the "
-                                                      "scenario's own")
-    controllers: Optional[list[str]] = Field(None, min_length=1, description="replaces the scenario's controllers")
-    seeds: Optional[list[int]] = Field(None, min_length=1, description="replaces the scenario's seeds")
+    scenario: str | dict[str, Any]
+    schedule: str | None = Field(
+        None, description="stored schedule id or schedules/ file name; default: the scenario's own"
+    )
+    controllers: list[str] | None = Field(None, min_length=1, description="replaces the scenario's controllers")
+    seeds: list[int] | None = Field(None, min_length=1, description="replaces the scenario's seeds")
     archive_rate_hz: float = Field(100.0, gt=0, le=100000, description="telemetry rate of the run's archive, Hz")
 
 
@@ -166,10 +171,10 @@ class RunPublic(BaseModel):
     progress: float
     scenario: str
     created_utc: str
-    started_utc: Optional[str]
-    finished_utc: Optional[str]
+    started_utc: str | None
+    finished_utc: str | None
     message: str
-    archive_rate_hz: Optional[float]
-    kpis: Optional[dict[str, Any]] = Field(description="compare_controllers report: KPIs per controller set")
+    archive_rate_hz: float | None
+    kpis: dict[str, Any] | None = Field(description="compare_controllers report: KPIs per controller set")
     channels: dict[str, int] = Field(description="archive topic -> message count")
-    archive_url: Optional[str]
+    archive_url: str | None

@@ -19,6 +19,7 @@ from typing import Any
 
 import orjson
 
+
 def _plain(value: Any) -> Any:
     # numpy scalars and arrays both have tolist(); duck typing keeps numpy out of this module.
     tolist = getattr(value, "tolist", None)

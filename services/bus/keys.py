@@ -56,9 +56,7 @@ class TelemetryKey:
 def check_mill(mill: str) -> str:
     """Return `mill` if it is usable as one key chunk, else raise ``ValueError``."""
     if not isinstance(mill, str) or not _MILL_NAME.fullmatch(mill):
-        raise ValueError(
-            f"mill name {mill!r} is not a key chunk: use letters, digits, '_', '-' or '.'"
-        )
+        raise ValueError(f"mill name {mill!r} is not a key chunk: use letters, digits, '_', '-' or '.'")
     return mill
 
 

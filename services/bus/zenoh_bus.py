@@ -15,6 +15,7 @@ True
 
 from __future__ import annotations
 
+import functools
 import json
 import logging
 import queue
@@ -36,8 +37,6 @@ MODES = ("peer", "client", "router")
 SetpointCallback = Callable[[int, "dict[str, float] | None", "str | None"], None]
 StateCallback = Callable[[], dict[str, Any]]
 
-_log_initialised = False
-
 
 class BusError(MillsimError):
     """The Zenoh session could not be opened or a key was refused."""
@@ -48,12 +47,10 @@ class _Outgoing(NamedTuple):
     payload: bytes
 
 
+@functools.cache
 def _init_zenoh_log() -> None:
     # Zenoh's Rust logger is process-global; set it once, quiet unless RUST_LOG asks otherwise.
-    global _log_initialised
-    if not _log_initialised:
-        zenoh.init_log_from_env_or("error")
-        _log_initialised = True
+    zenoh.init_log_from_env_or("error")
 
 
 def _endpoint_list(endpoints: Sequence[str], field: str) -> str:
@@ -126,8 +123,7 @@ class ZenohBus:
     Build it with :meth:`open`; the constructor takes an already open session.
     """
 
-    def __init__(self, session: zenoh.Session, mill: str, queue_size: int = 20000,
-                 batch_size: int = 512) -> None:
+    def __init__(self, session: zenoh.Session, mill: str, queue_size: int = 20000, batch_size: int = 512) -> None:
         if queue_size < 1:
             raise ValueError(f"queue_size {queue_size} must be >= 1")
         self._session = session
@@ -175,7 +171,8 @@ class ZenohBus:
             session = zenoh.open(conf)
         except zenoh.ZError as exc:
             raise BusError(
-                f"cannot open zenoh session (mode={mode}, listen={listen}, connect={list(connect)}): {_zerror_text(exc)}"
+                f"cannot open zenoh session (mode={mode}, listen={listen}, connect={list(connect)}): "
+                f"{_zerror_text(exc)}"
             ) from None
         return cls(session, mill, queue_size=queue_size)
 
@@ -286,6 +283,7 @@ class ZenohBus:
         gives ``(n, None, "one-line reason")`` so the caller can publish an ``input_refused``
         event. The callback runs on a Zenoh worker thread.
         """
+
         def handle(sample: zenoh.Sample) -> None:
             if sample.kind != zenoh.SampleKind.PUT:
                 return

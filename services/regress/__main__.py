@@ -1,4 +1,5 @@
 """``python -m services.regress [DIR ...] [flags]``: the same as ``millsim regress``."""
+
 import sys
 
 from services.cli import main

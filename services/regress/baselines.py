@@ -6,6 +6,7 @@ exceeds its baseline by more than ``max(abs, rel * |baseline|)``, or becomes nul
 A KPI that improves by more than its tolerance passes and is marked "improved", so the report asks
 for ``--update-baselines``. Hand-edited tolerances survive an update.
 """
+
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -87,8 +88,9 @@ def load_baseline(directory: Path, scenario_name: str) -> dict | None:
     if not isinstance(tolerances, dict):
         raise MillsimError(f"baseline {path}: tolerances: expected a mapping of KPI name to {{rel, abs}}")
     for kpi, tol in tolerances.items():
-        bad = not isinstance(tol, dict) or any(not isinstance(tol.get(k, 0.0), (int, float)) or tol.get(k, 0.0) < 0
-                                                for k in ("rel", "abs"))
+        bad = not isinstance(tol, dict) or any(
+            not isinstance(tol.get(k, 0.0), (int, float)) or tol.get(k, 0.0) < 0 for k in ("rel", "abs")
+        )
         if bad:
             raise MillsimError(f"baseline {path}: tolerances.{kpi}: expected {{rel: >= 0, abs: >= 0}}, got {tol!r}")
     return doc
@@ -101,8 +103,12 @@ def compare_case(result: CaseResult, baseline: dict | None) -> CaseVerdict:
     if stored is None:
         return CaseVerdict(result.key, "new", "no baseline for this case: accept it with --update-baselines")
     tolerances = baseline.get("tolerances", DEFAULT_TOLERANCES)
-    deltas = [_delta(number, kpi, stored["loopers"].get(number, {}).get(kpi), value, tolerances[kpi])
-              for number, row in result.kpis["loopers"].items() for kpi, value in row.items() if kpi in tolerances]
+    deltas = [
+        _delta(number, kpi, stored["loopers"].get(number, {}).get(kpi), value, tolerances[kpi])
+        for number, row in result.kpis["loopers"].items()
+        for kpi, value in row.items()
+        if kpi in tolerances
+    ]
     missing = sorted(set(stored["loopers"]) ^ set(result.kpis["loopers"]))
     if missing:
         return CaseVerdict(result.key, "fail", f"loopers {', '.join(missing)} differ from the baseline's", deltas)
@@ -137,8 +143,10 @@ def updated_baseline(scenario_name: str, results: list[CaseResult], old: dict | 
 
 
 def _rounded(loopers: dict) -> dict:
-    return {n: {k: (None if v is None else float(f"{v:.{STORED_DIGITS}g}")) for k, v in row.items()}
-            for n, row in loopers.items()}
+    return {
+        n: {k: (None if v is None else float(f"{v:.{STORED_DIGITS}g}")) for k, v in row.items()}
+        for n, row in loopers.items()
+    }
 
 
 def write_baseline(directory: Path, doc: dict) -> Path:

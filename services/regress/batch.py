@@ -5,6 +5,7 @@ submitted as soon as all its designs are in the cache, so the workers never tune
 the cores stay busy while a long tuning runs. When the last case of a scenario is back, its figure is
 drawn on a worker too. Results come back in case order whatever the executor.
 """
+
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -54,8 +55,14 @@ def run_batch(cases: list[Case], executor, progress: Progress | None = None, fig
     t0 = time.perf_counter()
     batch = _Batch(cases, executor, progress or (lambda *a: None), figures)
     batch.run()
-    return BatchRun(batch.results, batch.designs_done, batch.figures, batch.figure_errors, time.perf_counter() - t0,
-                    executor.describe())
+    return BatchRun(
+        batch.results,
+        batch.designs_done,
+        batch.figures,
+        batch.figure_errors,
+        time.perf_counter() - t0,
+        executor.describe(),
+    )
 
 
 class _Batch:
@@ -88,8 +95,12 @@ class _Batch:
     def _on_design(self, future, key) -> None:
         self.designs_done.append(_design_outcome(future, self.designs[key]))
         d = self.designs_done[-1]
-        self.note("synthesis", len(self.designs_done), len(self.designs),
-                  f"{d.controller} looper {d.number} ({d.schedule_name})")
+        self.note(
+            "synthesis",
+            len(self.designs_done),
+            len(self.designs),
+            f"{d.controller} looper {d.number} ({d.schedule_name})",
+        )
         self._submit_ready(key)
 
     def _submit_ready(self, finished) -> None:
@@ -111,8 +122,11 @@ class _Batch:
         self.note("runs", sum(r is not None for r in self.results), len(self.cases), f"{case.scenario_name} {case.key}")
         self.left_in_scenario[case.scenario_name] -= 1
         if self.want_figures and self.left_in_scenario[case.scenario_name] == 0:
-            traced = [r for c, r in zip(self.cases, self.results)
-                      if c.scenario_name == case.scenario_name and r.traces is not None]
+            traced = [
+                r
+                for c, r in zip(self.cases, self.results)
+                if c.scenario_name == case.scenario_name and r.traces is not None
+            ]
             if traced:
                 task = PlotTask(case.scenario_name, traced, [e.time_s for e in case.scenario.events])
                 self.pending[self.executor.submit(plot_task, task)] = ("plot", case.scenario_name)
@@ -147,5 +161,15 @@ def _case_result(future, case: Case) -> CaseResult:
     try:
         return future.result()
     except Exception as exc:  # noqa: BLE001 - the worker died (killed, out of memory): the case fails with that reason
-        return CaseResult(case.scenario_name, case.key, case.controller_set.label, case.seed, "crashed",
-                          f"worker lost: {crash_reason(exc)}", None, None, 0.0, "")
+        return CaseResult(
+            case.scenario_name,
+            case.key,
+            case.controller_set.label,
+            case.seed,
+            "crashed",
+            f"worker lost: {crash_reason(exc)}",
+            None,
+            None,
+            0.0,
+            "",
+        )

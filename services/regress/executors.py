@@ -3,6 +3,7 @@
 Both take the same module-level functions of ``services.regress.worker`` and hand back futures with
 ``result()``; ``wait_any`` blocks until at least one of them is done. Neither holds any physics.
 """
+
 import multiprocessing
 import os
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait

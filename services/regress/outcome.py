@@ -1,4 +1,5 @@
 """The judged outcome of a regression run: per scenario its results and their verdicts against the baselines."""
+
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -46,11 +47,17 @@ class SuiteOutcome:
     def counts(self) -> dict:
         verdicts = [v for s in self.scenarios for v in s.verdicts]
         by = lambda what, items: sum(1 for x in items if x.status == what)
-        return {"scenarios": len(self.scenarios), "runs": len(verdicts),
-                "scenarios_passed": by("pass", self.scenarios), "scenarios_failed": by("fail", self.scenarios),
-                "scenarios_error": by("error", self.scenarios),
-                "runs_passed": by("pass", verdicts), "runs_failed": by("fail", verdicts),
-                "runs_error": by("error", verdicts), "runs_new": by("new", verdicts)}
+        return {
+            "scenarios": len(self.scenarios),
+            "runs": len(verdicts),
+            "scenarios_passed": by("pass", self.scenarios),
+            "scenarios_failed": by("fail", self.scenarios),
+            "scenarios_error": by("error", self.scenarios),
+            "runs_passed": by("pass", verdicts),
+            "runs_failed": by("fail", verdicts),
+            "runs_error": by("error", verdicts),
+            "runs_new": by("new", verdicts),
+        }
 
 
 def judge(entries: list[SuiteScenario], batch: BatchRun, baselines_dir: Path) -> list[ScenarioOutcome]:

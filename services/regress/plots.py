@@ -1,4 +1,5 @@
 """The report's figures: per scenario, every looper's angle and tension under each controller set (first seed)."""
+
 import io
 
 from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -42,8 +43,9 @@ def scenario_figure_png(results: list[CaseResult], event_times_s: list[float]) -
             for t in event_times_s:
                 ax.axvline(t, color="0.5", lw=0.6, ls=":")
     axes[0, 1].legend(loc="upper right", fontsize=8, ncols=len(first_per_set) + 1)
-    fig.subplots_adjust(left=0.07, right=0.99, top=1 - 0.15 / height_in, bottom=0.45 / height_in, hspace=0.12,
-                        wspace=0.16)
+    fig.subplots_adjust(
+        left=0.07, right=0.99, top=1 - 0.15 / height_in, bottom=0.45 / height_in, hspace=0.12, wspace=0.16
+    )
     axes[-1, 0].set_xlabel("t [s]")
     axes[-1, 1].set_xlabel("t [s]")
     buf = io.BytesIO()

@@ -4,6 +4,7 @@ Returns the exit code: 1 when any scenario regressed, has no baseline or failed 
 ``--update-baselines`` the current results become the baselines and only runs that failed give 1.
 ``--report`` may hold ``{date}`` or ``{time}`` (UTC), so a nightly job keeps one report per night.
 """
+
 import argparse
 import datetime as dt
 import sys
@@ -52,8 +53,15 @@ def regress(args: argparse.Namespace, executor=None) -> int:
             batch = run_batch(cases, runner, bar)
     timing["batch"] = batch.wall_s
     baselines_dir = Path(args.baselines)
-    outcome = SuiteOutcome(judge(entries, batch, baselines_dir), batch, started.isoformat(timespec="seconds"),
-                           timing, baselines_dir, bool(args.update_baselines), ismc_rho)
+    outcome = SuiteOutcome(
+        judge(entries, batch, baselines_dir),
+        batch,
+        started.isoformat(timespec="seconds"),
+        timing,
+        baselines_dir,
+        bool(args.update_baselines),
+        ismc_rho,
+    )
     if args.update_baselines:
         _update_baselines(outcome, baselines_dir)
     timing["total"] = time.perf_counter() - t0
@@ -87,9 +95,15 @@ class _ProgressBars:
     """A rich progress bar per phase (controller synthesis, runs), fed by ``run_batch``."""
 
     def __init__(self, console: Console):
-        self._bar = Progress(TextColumn("{task.description:<10}"), BarColumn(), MofNCompleteColumn(),
-                             TimeElapsedColumn(), TextColumn("{task.fields[last]}"), console=console,
-                             transient=False)
+        self._bar = Progress(
+            TextColumn("{task.description:<10}"),
+            BarColumn(),
+            MofNCompleteColumn(),
+            TimeElapsedColumn(),
+            TextColumn("{task.fields[last]}"),
+            console=console,
+            transient=False,
+        )
         self._tasks = {}
 
     def __enter__(self):
@@ -119,9 +133,13 @@ def _print_outcome(console: Console, outcome: SuiteOutcome, html: Path) -> None:
     c = outcome.counts()
     if outcome.baselines_updated:
         label = "[red]INCOMPLETE[/red]" if c["runs_error"] + c["scenarios_error"] else "[green]UPDATED[/green]"
-        out.print(f"{label} baselines in {outcome.baselines_dir}: {c['runs'] - c['runs_error']}/{c['runs']} runs "
-                  f"accepted in {outcome.timing_s['total']:.1f} s ({outcome.batch.executor}); report: {html}")
+        out.print(
+            f"{label} baselines in {outcome.baselines_dir}: {c['runs'] - c['runs_error']}/{c['runs']} runs "
+            f"accepted in {outcome.timing_s['total']:.1f} s ({outcome.batch.executor}); report: {html}"
+        )
         return
     verdict = "[green]PASS[/green]" if outcome.passed else "[red]FAIL[/red]"
-    out.print(f"{verdict} {c['scenarios_passed']}/{c['scenarios']} scenarios, {c['runs_passed']}/{c['runs']} runs "
-              f"passed in {outcome.timing_s['total']:.1f} s ({outcome.batch.executor}); report: {html}")
+    out.print(
+        f"{verdict} {c['scenarios_passed']}/{c['scenarios']} scenarios, {c['runs_passed']}/{c['runs']} runs "
+        f"passed in {outcome.timing_s['total']:.1f} s ({outcome.batch.executor}); report: {html}"
+    )

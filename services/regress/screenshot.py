@@ -5,6 +5,7 @@
 Chromium is not a dependency of millsim (``apt-get install -y chromium`` on Debian); the browser runs
 with no network features, in a throw-away profile.
 """
+
 import argparse
 import shutil
 import subprocess
@@ -13,8 +14,16 @@ import tempfile
 from pathlib import Path
 
 BROWSERS = ("chromium", "chromium-browser", "google-chrome")
-FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
-         "--disable-component-update", "--disable-sync", "--no-first-run", "--hide-scrollbars")
+FLAGS = (
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+    "--hide-scrollbars",
+)
 
 
 def screenshot(html: Path, png: Path, window_size: str = "1400,1800", timeout_s: float = 60.0) -> Path:
@@ -23,8 +32,14 @@ def screenshot(html: Path, png: Path, window_size: str = "1400,1800", timeout_s:
         raise SystemExit("screenshot: no chromium on PATH (apt-get install -y chromium)")
     png.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="millsim-chromium-") as profile:
-        cmd = [browser, *FLAGS, f"--user-data-dir={profile}", f"--screenshot={png.resolve()}",
-               f"--window-size={window_size}", html.resolve().as_uri()]
+        cmd = [
+            browser,
+            *FLAGS,
+            f"--user-data-dir={profile}",
+            f"--screenshot={png.resolve()}",
+            f"--window-size={window_size}",
+            html.resolve().as_uri(),
+        ]
         subprocess.run(cmd, check=True, timeout=timeout_s, capture_output=True)
     if not png.is_file():
         raise SystemExit(f"screenshot: chromium wrote no {png}")

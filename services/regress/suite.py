@@ -3,6 +3,7 @@
 A file that cannot be loaded is kept as a ``SuiteScenario`` with its ``error``, so one bad file fails
 its own entry in the report and the rest of the batch still runs.
 """
+
 import re
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -87,8 +88,9 @@ def load_entry(path: Path) -> SuiteScenario:
     try:
         scenario = load_scenario(path)
         if not SAFE_NAME.match(scenario.name):
-            raise MillsimError(f"name: '{scenario.name}' must be letters, digits, '.', '_' or '-' "
-                               "(it names the baseline file)")
+            raise MillsimError(
+                f"name: '{scenario.name}' must be letters, digits, '.', '_' or '-' (it names the baseline file)"
+            )
         schedule = load_schedule(resolve_schedule_path(scenario, path.resolve(), SHIPPED_SCHEDULES))
         coils = load_coil_schedules(scenario, path.resolve(), SHIPPED_SCHEDULES)
     except MillsimError as exc:
@@ -102,9 +104,20 @@ def cases_of(entry: SuiteScenario, ismc_rho: float | None = None) -> list[Case]:
         return []
     scenario = entry.scenario
     seeds = seeds_of(scenario)
-    return [Case(entry.name, scenario, entry.schedule, entry.coil_schedules, cs, seed,
-                 _options(scenario, cs, ismc_rho), keep_traces=seed == seeds[0])
-            for cs in scenario.controller_sets() for seed in seeds]
+    return [
+        Case(
+            entry.name,
+            scenario,
+            entry.schedule,
+            entry.coil_schedules,
+            cs,
+            seed,
+            _options(scenario, cs, ismc_rho),
+            keep_traces=seed == seeds[0],
+        )
+        for cs in scenario.controller_sets()
+        for seed in seeds
+    ]
 
 
 def _options(scenario: Scenario, cs: ControllerSet, ismc_rho: float | None) -> ControllerOptions:

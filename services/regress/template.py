@@ -2,10 +2,20 @@
 
 Kept in a module rather than a package data file so an installed wheel always has it.
 """
+
 import jinja2
 
-GATED_COLUMNS = ("theta_rms_deg", "theta_peak_deg", "sigma_rms_mpa", "sigma_peak_mpa", "settling_time_s",
-                 "hinf_index", "torque_effort_rms_knm", "speed_effort_rms_cm_s", "u1_rms")
+GATED_COLUMNS = (
+    "theta_rms_deg",
+    "theta_peak_deg",
+    "sigma_rms_mpa",
+    "sigma_peak_mpa",
+    "settling_time_s",
+    "hinf_index",
+    "torque_effort_rms_knm",
+    "speed_effort_rms_cm_s",
+    "u1_rms",
+)
 
 TEMPLATE = r"""<!doctype html>
 <html lang="en"><head><meta charset="utf-8">
@@ -93,8 +103,12 @@ def _pct(v) -> str:
 
 
 def _regressions(summary: dict) -> list[dict]:
-    return [{"scenario": sc["name"], "case": c["key"], **d}
-            for sc in summary["scenarios"] for c in sc["cases"] for d in c["regressions"]]
+    return [
+        {"scenario": sc["name"], "case": c["key"], **d}
+        for sc in summary["scenarios"]
+        for c in sc["cases"]
+        for d in c["regressions"]
+    ]
 
 
 def _worst(scenario: dict) -> dict | None:
@@ -103,8 +117,11 @@ def _worst(scenario: dict) -> dict | None:
     for c in scenario["cases"]:
         for number, row in c["kpis"].items():
             for name, cell in row.items():
-                if cell["verdict"] in ("regressed", "improved") and cell["change_pct"] is not None \
-                        and (best is None or abs(cell["change_pct"]) > abs(best["change_pct"])):
+                if (
+                    cell["verdict"] in ("regressed", "improved")
+                    and cell["change_pct"] is not None
+                    and (best is None or abs(cell["change_pct"]) > abs(best["change_pct"]))
+                ):
                     best = {"looper": number, "kpi": name, "case": c["key"], "change_pct": cell["change_pct"]}
     return best
 

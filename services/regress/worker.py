@@ -5,6 +5,7 @@ only what the report needs: a health verdict, the KPIs of every looper and, for 
 scenario, decimated traces. A crash or a divergence becomes a ``CaseResult`` with its reason, never an
 exception, so the rest of the batch completes.
 """
+
 import math
 import os
 import socket
@@ -100,8 +101,14 @@ def run_case(case) -> CaseResult:
     t0 = time.perf_counter()
     status, reason, kpis, traces = "crashed", "", None, None
     try:
-        r = run_scenario(case.scenario, case.schedule, case.controller_set, case.seed, case.options,
-                         coil_schedules=case.coil_schedules)
+        r = run_scenario(
+            case.scenario,
+            case.schedule,
+            case.controller_set,
+            case.seed,
+            case.options,
+            coil_schedules=case.coil_schedules,
+        )
         status, reason = run_health(r, _flow_stress_limits_pa(case))
         if status == "ok":
             kpis = run_kpis(r, case.scenario.window_start_s())
@@ -109,8 +116,18 @@ def run_case(case) -> CaseResult:
         traces = decimated_traces(r) if case.keep_traces or status != "ok" else None
     except Exception as exc:  # noqa: BLE001 - one crashing scenario must not stop the batch: its reason goes in the report
         reason = crash_reason(exc)
-    return CaseResult(case.scenario_name, case.key, case.controller_set.label, case.seed, status, reason,
-                      kpis if status == "ok" else None, traces, time.perf_counter() - t0, worker_name())
+    return CaseResult(
+        case.scenario_name,
+        case.key,
+        case.controller_set.label,
+        case.seed,
+        status,
+        reason,
+        kpis if status == "ok" else None,
+        traces,
+        time.perf_counter() - t0,
+        worker_name(),
+    )
 
 
 def design_task(task: DesignTask) -> DesignOutcome:
@@ -148,8 +165,10 @@ def run_health(r: SimResult, flow_stress_pa: np.ndarray) -> tuple[str, str]:
     over = r.sigma_pa >= flow_stress_pa
     if over.any():
         k, j = np.argwhere(over)[0]
-        return "strip-break", (f"strip break: looper {r.looper_numbers[j]} tension {r.sigma_pa[k, j] / MPA:.1f} MPa "
-                               f"at t = {r.t_s[k]:.3f} s reached the flow stress {flow_stress_pa[j] / MPA:.1f} MPa")
+        return "strip-break", (
+            f"strip break: looper {r.looper_numbers[j]} tension {r.sigma_pa[k, j] / MPA:.1f} MPa "
+            f"at t = {r.t_s[k]:.3f} s reached the flow stress {flow_stress_pa[j] / MPA:.1f} MPa"
+        )
     return "ok", ""
 
 
@@ -164,13 +183,20 @@ def kpi_health(kpis: dict) -> tuple[str, str]:
 def _flow_stress_limits_pa(case) -> np.ndarray:
     """Per looper, the lower flow stress of its two stands, over every coil the run rolls."""
     mills = [build_mill(case.scenario, s) for s in (case.schedule, *case.coil_schedules.values())]
-    limits = [np.minimum(p.stands.deformation_resistance_pa[:-1], p.stands.deformation_resistance_pa[1:])
-              for p in mills]
+    limits = [
+        np.minimum(p.stands.deformation_resistance_pa[:-1], p.stands.deformation_resistance_pa[1:]) for p in mills
+    ]
     return np.min(limits, axis=0) * FLOW_STRESS_PER_RESISTANCE
 
 
 def decimated_traces(r: SimResult) -> Traces:
     stride = max(1, math.ceil(r.t_s.size / MAX_TRACE_POINTS))
     pick = lambda a, scale: (a[::stride] / scale).astype(np.float32)
-    return Traces(r.t_s[::stride].astype(np.float32), pick(r.theta_rad, DEG), pick(r.sigma_pa, MPA),
-                  pick(r.theta_ref_rad, DEG), pick(r.sigma_ref_pa, MPA), tuple(r.looper_numbers))
+    return Traces(
+        r.t_s[::stride].astype(np.float32),
+        pick(r.theta_rad, DEG),
+        pick(r.sigma_pa, MPA),
+        pick(r.theta_ref_rad, DEG),
+        pick(r.sigma_ref_pa, MPA),
+        tuple(r.looper_numbers),
+    )

@@ -3,6 +3,7 @@
 State ``[q, theta, omega, p, sigma, T_u, V_R]`` in deg*s, deg, deg/s, MPa*s, MPa, kN*m, cm/s;
 input ``[T_u_ref, V_R_ref]`` in kN*m and cm/s; disturbance ``[w_omega, w_xi]`` in kN*m and cm/s.
 """
+
 from dataclasses import dataclass
 
 import numpy as np
@@ -46,10 +47,12 @@ def eq23_plant():
 @pytest.fixture(scope="session")
 def eq24_gain():
     """The paper's H-infinity state feedback K of eq (24)."""
-    return np.array([
-        [-0.82, -0.02, -0.05, -1.21, 0.11, -0.78, 0.02],
-        [-0.13, -0.03, 0.01, 0.08, 0.25, 0.01, -0.81],
-    ])
+    return np.array(
+        [
+            [-0.82, -0.02, -0.05, -1.21, 0.11, -0.78, 0.02],
+            [-0.13, -0.03, 0.01, 0.08, 0.25, 0.01, -0.81],
+        ]
+    )
 
 
 @pytest.fixture(scope="session")

@@ -1,4 +1,5 @@
 """Lemma 1 synthesis on the paper's plant of eq (23): near-optimal index with usable gains."""
+
 import dataclasses
 
 import numpy as np
@@ -25,8 +26,7 @@ def test_gamma_is_within_half_a_percent_of_gamma_opt(eq23_design):
 
 
 def test_gamma_is_the_measured_closed_loop_norm(eq23_plant, eq23_design):
-    loop = closed_loop(eq23_plant.A, eq23_plant.B, eq23_plant.D, eq23_plant.C, eq23_plant.H,
-                       eq23_design.K)
+    loop = closed_loop(eq23_plant.A, eq23_plant.B, eq23_plant.D, eq23_plant.C, eq23_plant.H, eq23_design.K)
     assert eq23_design.gamma == pytest.approx(hinf_norm(loop.A, loop.B, loop.C), rel=1e-9)
 
 

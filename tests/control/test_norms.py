@@ -1,4 +1,5 @@
 """H-infinity norm by Hamiltonian bisection against closed forms and a dense frequency sweep."""
+
 import numpy as np
 import pytest
 
@@ -25,7 +26,7 @@ def test_first_order_lag_has_norm_one_over_a(a):
 def test_resonance_peak_is_found_between_poles():
     # wn^2 / (s^2 + 2 zeta wn s + wn^2) peaks at 1 / (2 zeta sqrt(1 - zeta^2)) near w = wn.
     zeta, wn = 0.01, 3.0
-    A = [[0.0, 1.0], [-wn**2, -2.0 * zeta * wn]]
+    A = [[0.0, 1.0], [-(wn**2), -2.0 * zeta * wn]]
     expected = 1.0 / (2.0 * zeta * np.sqrt(1.0 - zeta**2))
     assert hinf_norm(A, [[0.0], [wn**2]], [[1.0, 0.0]]) == pytest.approx(expected, rel=1e-6)
 

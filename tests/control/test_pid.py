@@ -4,6 +4,7 @@ Every check that repeats what :mod:`millsim.control.pid` computes does so by ano
 step responses by a plain zero-order-hold recursion with ``scipy.linalg.expm``, the sensitivity
 peaks by a dense sweep of the loop transfer ``-K_i (jwI - A - B_j K_j)^-1 B_i``.
 """
+
 import numpy as np
 import pytest
 import scipy.linalg
@@ -160,13 +161,16 @@ def test_gain_matrix_structure_follows_each_scheme(tunings):
 
 
 def test_gain_matrix_places_named_gains_with_the_scheme_signs():
-    K = pid_gain_matrix("pid", {
-        "kp_theta_knm_per_deg": 1.0,
-        "ki_theta_knm_per_deg_s": 2.0,
-        "kd_theta_knm_s_per_deg": 3.0,
-        "kp_sigma_cm_s_per_mpa": 4.0,
-        "ki_sigma_cm_s_per_mpa_s": 5.0,
-    })
+    K = pid_gain_matrix(
+        "pid",
+        {
+            "kp_theta_knm_per_deg": 1.0,
+            "ki_theta_knm_per_deg_s": 2.0,
+            "kd_theta_knm_s_per_deg": 3.0,
+            "kp_sigma_cm_s_per_mpa": 4.0,
+            "ki_sigma_cm_s_per_mpa_s": 5.0,
+        },
+    )
     expected = np.zeros((2, 7))
     expected[ATR, [Q, TH, OM]] = [-2.0, -1.0, -3.0]
     expected[ASR, [P, SG]] = [5.0, 4.0]

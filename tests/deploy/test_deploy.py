@@ -1,6 +1,7 @@
 """The deployment files, checked without containers: they parse, name images the compose file builds or
 pins, and their command lines are valid for ``millsim`` (parsed with ``services.cli.build_parser()``) and
 for ``dask`` (parsed with its own click commands)."""
+
 import importlib.metadata
 import json
 import re
@@ -67,6 +68,7 @@ def millsim_image(compose) -> str:
 
 # --- Dockerfile ---------------------------------------------------------------------------------------
 
+
 def test_dockerfile_is_slim_runs_as_non_root_and_starts_millsim():
     ins = dockerfile_instructions()
     froms = [v for k, v in ins if k == "FROM"]
@@ -92,6 +94,7 @@ def test_dockerfile_copies_what_exists_and_the_ignore_file_lets_it_through():
 
 
 # --- docker compose -----------------------------------------------------------------------------------
+
 
 def test_compose_has_the_service_the_router_a_scheduler_and_two_workers(compose):
     services = compose["services"]
@@ -141,6 +144,7 @@ def test_compose_dask_commands_are_valid_and_point_at_the_scheduler(compose):
 
 # --- systemd --------------------------------------------------------------------------------------------
 
+
 def test_systemd_timer_runs_the_service_nightly():
     timer = unit("millsim-regress.timer")
     assert re.fullmatch(r"\*-\*-\* \d\d:\d\d:\d\d", one(timer["Timer"], "OnCalendar"))
@@ -162,6 +166,7 @@ def test_systemd_service_runs_millsim_regress_against_the_compose_scheduler(comp
 
 
 # --- Kubernetes -----------------------------------------------------------------------------------------
+
 
 def _pod_specs(docs):
     for d in docs:

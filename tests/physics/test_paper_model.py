@@ -1,4 +1,5 @@
 """The physics against the paper's own numbers: Table 2's slips and the entries of eq (21)."""
+
 import json
 import subprocess
 import sys
@@ -12,15 +13,17 @@ from millsim.physics.trim import isolated_looper, printed_operating_point, trim_
 from tests.conftest import SCHEDULES
 
 # eq (21) as printed (paper units, state order [q, theta, omega, p, sigma, T_u, V_R])
-EQ21_A = np.array([
-    [0, 1, 0, 0, 0, 0, 0],
-    [0, 0, 1, 0, 0, 0, 0],
-    [0, -97.3, 0, 0, -153, 332, 0],
-    [0, 0, 0, 0, 1, 0, 0],
-    [0, 0, 1.52, 0, -3.27, 0, -21.7],
-    [0, 0, 0, 0, 0, -100, 0],
-    [0, 0, 0, 0, 0, 0, -25],
-])
+EQ21_A = np.array(
+    [
+        [0, 1, 0, 0, 0, 0, 0],
+        [0, 0, 1, 0, 0, 0, 0],
+        [0, -97.3, 0, 0, -153, 332, 0],
+        [0, 0, 0, 0, 1, 0, 0],
+        [0, 0, 1.52, 0, -3.27, 0, -21.7],
+        [0, 0, 0, 0, 0, -100, 0],
+        [0, 0, 0, 0, 0, 0, -25],
+    ]
+)
 EQ21_B = np.zeros((7, 2))
 EQ21_B[5, 0], EQ21_B[6, 1] = 100, 25
 EQ21_D = np.zeros((7, 2))
@@ -35,8 +38,21 @@ def _agree(ours, paper, rel=0.02):
 
 
 def test_linearize_cli_reproduces_eq21():
-    out = subprocess.run([sys.executable, "-m", "services.cli", "linearize", str(SCHEDULES / "paper-table2.yaml"),
-                          "--looper", "4", "--json"], capture_output=True, text=True, check=True)
+    out = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "services.cli",
+            "linearize",
+            str(SCHEDULES / "paper-table2.yaml"),
+            "--looper",
+            "4",
+            "--json",
+        ],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
     report = json.loads(out.stdout)
     assert report["states"] == ["q", "theta", "omega", "p", "sigma", "T_u", "V_R"]
     assert report["units"]["sigma"] == "MPa" and report["units"]["V_R"] == "cm/s"
@@ -79,8 +95,9 @@ def test_complex_step_agrees_with_central_differences(medium_params):
     lay = layout_of(p)
     d0 = np.zeros(lay.n_disturbances)
     h = 1e-6 * np.maximum(np.abs(op.x), 1.0)
-    fd = np.array([(rhs(0, op.x + e, op.u, d0, p) - rhs(0, op.x - e, op.u, d0, p)) / (2 * e[k])
-                   for k, e in enumerate(np.diag(h))]).T
+    fd = np.array(
+        [(rhs(0, op.x + e, op.u, d0, p) - rhs(0, op.x - e, op.u, d0, p)) / (2 * e[k]) for k, e in enumerate(np.diag(h))]
+    ).T
     from millsim.physics.linearize import si_jacobians
 
     a, _, _ = si_jacobians(p, op.x, op.u)
@@ -95,7 +112,9 @@ def test_isolated_model_equals_the_looper_block_of_the_mill_model(paper_params):
     local = looper_model(segment, op.x, op.u)
     full_op = trim_mill(paper_params)
     full = mill_model(paper_params, full_op.x, full_op.u)
-    idx = [full.states.index(f"{s}_4") for s in ("q", "theta", "omega", "p", "sigma", "T_u")] + [full.states.index("V_R_F4")]
+    idx = [full.states.index(f"{s}_4") for s in ("q", "theta", "omega", "p", "sigma", "T_u")] + [
+        full.states.index("V_R_F4")
+    ]
     assert np.allclose(full.A[np.ix_(idx, idx)], local.A, rtol=1e-9, atol=1e-9)
 
 

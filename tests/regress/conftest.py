@@ -1,4 +1,5 @@
 """Helpers of the regression tests: small scenario files in temporary suites, and the CLI's own arguments."""
+
 import json
 from pathlib import Path
 
@@ -19,8 +20,14 @@ def regress_args(*argv: str, **hidden):
 
 def isolated_doc(name: str, duration_s: float = 2.0, controllers=("hinf",), **extra) -> dict:
     """A short run of the paper's isolated looper 4 (one 7-state plant: fast to design and to simulate)."""
-    return {"name": name, "schedule": str(SCHEDULES / "paper-table2.yaml"), "looper": 4, "duration_s": duration_s,
-            "controllers": list(controllers), **extra}
+    return {
+        "name": name,
+        "schedule": str(SCHEDULES / "paper-table2.yaml"),
+        "looper": 4,
+        "duration_s": duration_s,
+        "controllers": list(controllers),
+        **extra,
+    }
 
 
 def write_scenario(directory: Path, doc, file_name: str | None = None) -> Path:

@@ -1,4 +1,5 @@
 """Baseline comparison: lower-is-better KPIs against a tolerance of max(abs, rel * |baseline|)."""
+
 import json
 
 import pytest
@@ -17,20 +18,36 @@ TOL = {"sigma_rms_mpa": {"rel": 0.05, "abs": 0.01}, "settling_time_s": {"rel": 0
 
 def result(key="hinf/seed-0", status="ok", reason="", **kpis):
     row = {"sigma_rms_mpa": 1.0, "settling_time_s": 2.0, "u1_rms": 0.0, **kpis}
-    return CaseResult("s", key, key.split("/")[0], 0, status, reason,
-                      {"loopers": {"1": row}} if status == "ok" else None, None, 0.1, "here:1")
+    return CaseResult(
+        "s",
+        key,
+        key.split("/")[0],
+        0,
+        status,
+        reason,
+        {"loopers": {"1": row}} if status == "ok" else None,
+        None,
+        0.1,
+        "here:1",
+    )
 
 
 def baseline(sigma=1.0, settling=2.0, key="hinf/seed-0", tolerances=TOL):
-    return {"scenario": "s", "tolerances": tolerances,
-            "cases": {key: {"loopers": {"1": {"sigma_rms_mpa": sigma, "settling_time_s": settling, "u1_rms": 0.0}}}}}
+    return {
+        "scenario": "s",
+        "tolerances": tolerances,
+        "cases": {key: {"loopers": {"1": {"sigma_rms_mpa": sigma, "settling_time_s": settling, "u1_rms": 0.0}}}},
+    }
 
 
-@pytest.mark.parametrize("value, verdict, status", [
-    (1.049, "ok", "pass"),        # inside 5 %
-    (1.051, "regressed", "fail"),  # just outside
-    (0.94, "improved", "pass"),    # better by more than the tolerance: passes, flagged
-])
+@pytest.mark.parametrize(
+    "value, verdict, status",
+    [
+        (1.049, "ok", "pass"),  # inside 5 %
+        (1.051, "regressed", "fail"),  # just outside
+        (0.94, "improved", "pass"),  # better by more than the tolerance: passes, flagged
+    ],
+)
 def test_relative_tolerance(value, verdict, status):
     v = compare_case(result(sigma_rms_mpa=value), baseline())
     d = next(d for d in v.deltas if d.kpi == "sigma_rms_mpa")
@@ -79,12 +96,15 @@ def test_update_keeps_hand_edited_tolerances_and_the_last_good_entry(tmp_path):
     assert load_baseline(tmp_path, "s") == json.loads(path.read_text()) == doc
 
 
-@pytest.mark.parametrize("text, field", [
-    ("{not json", "cannot read"),
-    ('{"cases": []}', "cases: expected a mapping"),
-    ('{"cases": {}, "tolerances": {"sigma_rms_mpa": 0.1}}', "tolerances.sigma_rms_mpa: expected"),
-    ('{"cases": {}, "tolerances": {"sigma_rms_mpa": {"rel": -1}}}', "tolerances.sigma_rms_mpa: expected"),
-])
+@pytest.mark.parametrize(
+    "text, field",
+    [
+        ("{not json", "cannot read"),
+        ('{"cases": []}', "cases: expected a mapping"),
+        ('{"cases": {}, "tolerances": {"sigma_rms_mpa": 0.1}}', "tolerances.sigma_rms_mpa: expected"),
+        ('{"cases": {}, "tolerances": {"sigma_rms_mpa": {"rel": -1}}}', "tolerances.sigma_rms_mpa: expected"),
+    ],
+)
 def test_malformed_baseline_is_one_line_naming_the_field(tmp_path, text, field):
     (tmp_path / "s.json").write_text(text)
     with pytest.raises(MillsimError) as err:

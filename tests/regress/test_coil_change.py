@@ -1,4 +1,5 @@
 """The coil-change event: the run continues on the next schedule, at its trim, on one unbroken clock."""
+
 import json
 
 import numpy as np
@@ -13,14 +14,23 @@ from tests.conftest import SCHEDULES
 
 pytestmark = pytest.mark.slow
 
-NOISE = [{"channel": "e_v_cm_s", "loopers": "all", "start_s": 0.2,
-          "signal": {"kind": "noise", "low": -0.5, "high": 0.5}}]
+NOISE = [
+    {"channel": "e_v_cm_s", "loopers": "all", "start_s": 0.2, "signal": {"kind": "noise", "low": -0.5, "high": 0.5}}
+]
 
 
 def _scenario(events, duration_s=2.0, record_every=5):
-    return parse_scenario({"name": "coils", "schedule": "thin.yaml", "duration_s": duration_s,
-                           "record_every": record_every, "controllers": ["hinf"], "disturbances": NOISE,
-                           "events": events})
+    return parse_scenario(
+        {
+            "name": "coils",
+            "schedule": "thin.yaml",
+            "duration_s": duration_s,
+            "record_every": record_every,
+            "controllers": ["hinf"],
+            "disturbances": NOISE,
+            "events": events,
+        }
+    )
 
 
 def test_run_continues_on_the_next_coil_at_its_trim():
@@ -43,8 +53,12 @@ def test_run_continues_on_the_next_coil_at_its_trim():
 
 def test_coil_change_without_its_schedule_is_refused_in_one_line():
     thin = load_schedule(SCHEDULES / "thin.yaml")
-    scenario = _scenario([{"kind": "setpoint", "time_s": 0.5, "looper": 2, "theta_deg": 22.0},
-                          {"kind": "coil-change", "time_s": 1.0, "schedule": "medium.yaml"}])
+    scenario = _scenario(
+        [
+            {"kind": "setpoint", "time_s": 0.5, "looper": 2, "theta_deg": 22.0},
+            {"kind": "coil-change", "time_s": 1.0, "schedule": "medium.yaml"},
+        ]
+    )
     with pytest.raises(ScenarioError, match=r"^events\.1 \(coil-change\): schedule 'medium.yaml' was not given"):
         run_scenario(scenario, thin, scenario.controller_sets()[0])
 
@@ -65,11 +79,22 @@ def test_simulate_finds_the_coil_schedules_next_to_the_scenario(tmp_path):
 
     import yaml
 
-    doc = {"name": "coils", "schedule": str(SCHEDULES / "thin.yaml"), "duration_s": 1.0, "record_every": 10,
-           "controllers": ["hinf"], "disturbances": NOISE,
-           "events": [{"kind": "coil-change", "time_s": 0.5, "schedule": str(SCHEDULES / "medium.yaml")}]}
+    doc = {
+        "name": "coils",
+        "schedule": str(SCHEDULES / "thin.yaml"),
+        "duration_s": 1.0,
+        "record_every": 10,
+        "controllers": ["hinf"],
+        "disturbances": NOISE,
+        "events": [{"kind": "coil-change", "time_s": 0.5, "schedule": str(SCHEDULES / "medium.yaml")}],
+    }
     (tmp_path / "coils.yaml").write_text(yaml.safe_dump(doc))
-    out = subprocess.run([sys.executable, "-m", "services.cli", "simulate", str(tmp_path / "coils.yaml"), "--json"],
-                         capture_output=True, text=True, timeout=600)
+    out = subprocess.run(
+        [sys.executable, "-m", "services.cli", "simulate", str(tmp_path / "coils.yaml"), "--json"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        check=False,
+    )
     assert out.returncode == 0, out.stderr
     assert set(json.loads(out.stdout)["results"]["hinf"]["loopers"]) == {str(n) for n in range(1, 7)}

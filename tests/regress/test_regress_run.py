@@ -1,5 +1,6 @@
 """``millsim regress`` end to end on real executors: broken scenarios, a worsened controller, and the same
 KPIs from the local process pool and from a Dask LocalCluster on 127.0.0.1."""
+
 import base64
 import re
 import shutil
@@ -22,6 +23,7 @@ from tests.regress.conftest import (
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(240)]
 
+
 @pytest.fixture(scope="module")
 def pool():
     """One process pool for the module: its two workers start (and load the kernels) once."""
@@ -29,16 +31,19 @@ def pool():
         yield p
 
 
-XI = lambda value: [{"channel": "w_xi_cm_s", "loopers": [4], "start_s": 0.5,
-                     "signal": {"kind": "constant", "value": value}}]
+XI = lambda value: [
+    {"channel": "w_xi_cm_s", "loopers": [4], "start_s": 0.5, "signal": {"kind": "constant", "value": value}}
+]
 
 
 def _broken_suite(suite_dir):
     write_scenario(suite_dir, isolated_doc("good", disturbances=XI(-0.4)))
     write_scenario(suite_dir, isolated_doc("slack", disturbances=XI(50.0)))  # the strip goes slack at once
     write_scenario(suite_dir, isolated_doc("tears", disturbances=XI(-500.0)))  # pulled past its flow stress
-    write_scenario(suite_dir, isolated_doc("bad-setpoint", events=[
-        {"kind": "setpoint", "time_s": 1.0, "looper": 4, "theta_deg": 80.0}]))
+    write_scenario(
+        suite_dir,
+        isolated_doc("bad-setpoint", events=[{"kind": "setpoint", "time_s": 1.0, "looper": 4, "theta_deg": 80.0}]),
+    )
     write_scenario(suite_dir, "name: [unclosed\n", "garbage.yaml")
 
 
@@ -65,8 +70,11 @@ def test_broken_scenarios_fail_with_their_reason_and_the_batch_completes(suite_d
     assert "ERROR slack hinf/seed-0: slack at t = 0.5" in out and "FAIL 1/5 scenarios" in out
     junit = ET.parse(report / "junit.xml").getroot()
     assert (junit.get("tests"), junit.get("failures"), junit.get("errors")) == ("5", "0", "4")
-    errors = {tc.get("classname"): tc.find("error").get("message") for tc in junit.iter("testcase")
-              if tc.find("error") is not None}
+    errors = {
+        tc.get("classname"): tc.find("error").get("message")
+        for tc in junit.iter("testcase")
+        if tc.find("error") is not None
+    }
     assert errors["millsim.regress.tears"].startswith("strip break")
     html = (report / "index.html").read_text()
     assert html.index('id="summary"') < html.index('id="sc-good"')
@@ -89,9 +97,12 @@ def test_worsened_ismc_fails_where_it_matters_and_names_the_loopers(suite_dir, t
     summary = read_summary(tmp_path / "worse")
     assert summary["ismc_rho"] == 0.0
     status = {k: c["status"] for k, c in cases_by_key(summary).items()}
-    assert status == {("speed-mismatch-medium", "hinf/seed-0"): "pass",
-                      ("speed-mismatch-medium", "ismc-hinf/seed-0"): "fail",
-                      ("nominal-medium", "hinf/seed-0"): "pass", ("nominal-medium", "ismc-hinf/seed-0"): "pass"}
+    assert status == {
+        ("speed-mismatch-medium", "hinf/seed-0"): "pass",
+        ("speed-mismatch-medium", "ismc-hinf/seed-0"): "fail",
+        ("nominal-medium", "hinf/seed-0"): "pass",
+        ("nominal-medium", "ismc-hinf/seed-0"): "pass",
+    }
     regressions = cases_by_key(summary)["speed-mismatch-medium", "ismc-hinf/seed-0"]["regressions"]
     worse_sigma = {d["looper"] for d in regressions if d["kpi"] == "sigma_rms_mpa"}
     assert {"2", "5"} <= worse_sigma
@@ -104,8 +115,9 @@ def test_worsened_ismc_fails_where_it_matters_and_names_the_loopers(suite_dir, t
 @pytest.fixture(scope="module")
 def cluster():
     """Two single-threaded worker processes on 127.0.0.1, the shape of the deployed Dask cluster."""
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                      dashboard_address=None, silence_logs=40) as c:
+    with LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None, silence_logs=40
+    ) as c:
         yield c
 
 

@@ -1,5 +1,6 @@
 """The shipped suite: enough scenarios, every kind of disturbance and fault, modest durations, and a
 baseline for every case. No simulation runs here."""
+
 import json
 
 import pytest
@@ -36,13 +37,20 @@ def test_suite_covers_every_disturbance_and_fault(suite):
     scenarios = [e.scenario for e in suite]
     plant_wide = [s for s in scenarios if s.looper is None]
     assert any(not s.disturbances and not s.events for s in plant_wide), "nominal"
-    paper = {("w_xi_cm_s", "constant"), ("w_xi_cm_s", "sine"), ("w_omega_knm", "sine"), ("e_t_knm", "noise"),
-             ("e_v_cm_s", "noise")}
+    paper = {
+        ("w_xi_cm_s", "constant"),
+        ("w_xi_cm_s", "sine"),
+        ("w_omega_knm", "sine"),
+        ("e_t_knm", "noise"),
+        ("e_v_cm_s", "noise"),
+    }
     assert any(paper <= _signals(s) and all(d.loopers == "all" for d in s.disturbances) for s in plant_wide)
-    wanted_signals = {"eccentricity": ("exit_thickness_mm", "eccentricity"),
-                      "skid marks": ("deformation_resistance_mpa", "skid-marks"),
-                      "AGC gauge step": ("exit_thickness_mm", "ramp"),
-                      "set-up speed mismatch": ("e_v_cm_s", "constant")}
+    wanted_signals = {
+        "eccentricity": ("exit_thickness_mm", "eccentricity"),
+        "skid marks": ("deformation_resistance_mpa", "skid-marks"),
+        "AGC gauge step": ("exit_thickness_mm", "ramp"),
+        "set-up speed mismatch": ("e_v_cm_s", "constant"),
+    }
     for what, signal in wanted_signals.items():
         assert any(signal in _signals(s) for s in plant_wide), what
     mismatch = wanted_signals["set-up speed mismatch"]
@@ -84,7 +92,7 @@ def test_a_bad_file_is_an_entry_with_its_reason_and_the_rest_loads(suite_dir):
 
 
 def test_a_missing_folder_is_refused_in_one_line(tmp_path):
-    with pytest.raises(MillsimError, match="^dirs: .*nowhere.* neither a scenario folder nor a scenario file$"):
+    with pytest.raises(MillsimError, match=r"^dirs: .*nowhere.* neither a scenario folder nor a scenario file$"):
         load_suite([tmp_path / "nowhere"])
 
 
@@ -94,8 +102,14 @@ def test_ismc_rho_reaches_only_the_cases_that_run_ismc(suite_dir):
     rho = {(c.controller_set.label, c.seed): c.options.rho for c in cases_of(entry, ismc_rho=0.0)}
     default = cases_of(entry)[0].options.rho
     assert default > 0
-    assert rho == {("pid", 3): default, ("pid", 4): default, ("hinf", 3): default, ("hinf", 4): default,
-                   ("ismc-hinf", 3): 0.0, ("ismc-hinf", 4): 0.0}
+    assert rho == {
+        ("pid", 3): default,
+        ("pid", 4): default,
+        ("hinf", 3): default,
+        ("hinf", 4): default,
+        ("ismc-hinf", 3): 0.0,
+        ("ismc-hinf", 4): 0.0,
+    }
     assert [c.keep_traces for c in cases_of(entry)] == [True, False] * 3
 
 

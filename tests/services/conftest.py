@@ -1,5 +1,6 @@
 """Real servers for the service tests: uvicorn on an ephemeral 127.0.0.1 port in a thread, the runtime of
 ``millsim serve`` behind it, and Zenoh sessions on explicit tcp/127.0.0.1 endpoints with scouting off."""
+
 import json
 import socket
 import sys
@@ -72,8 +73,17 @@ class Server:
 def running_server(archive_dir: Path, **overrides):
     """``millsim serve`` in-process: the runtime started first (as the CLI does), then uvicorn in a thread."""
     endpoint = free_endpoint()
-    options = dict(port=0, zenoh_listen=[endpoint], zenoh_connect=None, zenoh_config=None, zenoh_mode=None,
-                   archive_dir=archive_dir, api_token=None, telemetry_rate_hz=100.0, workers=2)
+    options = {
+        "port": 0,
+        "zenoh_listen": [endpoint],
+        "zenoh_connect": None,
+        "zenoh_config": None,
+        "zenoh_mode": None,
+        "archive_dir": archive_dir,
+        "api_token": None,
+        "telemetry_rate_hz": 100.0,
+        "workers": 2,
+    }
     settings = Settings(**{**options, **overrides})
     sock = bind_socket("127.0.0.1", 0)
     runtime = Runtime(settings)
@@ -83,15 +93,20 @@ def running_server(archive_dir: Path, **overrides):
         runtime.start()
         runtime.wait_ready()  # no worker process is still importing when the tests measure latencies
         sys.setswitchinterval(0.001)  # as `millsim serve` does
-        server = uvicorn.Server(uvicorn.Config(create_app(settings, runtime), log_level="warning",
-                                               timeout_graceful_shutdown=5))
+        server = uvicorn.Server(
+            uvicorn.Config(create_app(settings, runtime), log_level="warning", timeout_graceful_shutdown=5)
+        )
         thread = threading.Thread(target=server.run, kwargs={"sockets": [sock]}, name="uvicorn", daemon=True)
         thread.start()
         poll_until(lambda: server.started, timeout_s=30, what="uvicorn to start")
         url = f"http://127.0.0.1:{sock.getsockname()[1]}"
         with httpx.Client(base_url=url) as client:
-            poll_until(lambda: client.get("/mill/state").json()["rolling"], timeout_s=STARTUP_TIMEOUT_S,
-                     what="the live mill to roll", poll_s=0.1)
+            poll_until(
+                lambda: client.get("/mill/state").json()["rolling"],
+                timeout_s=STARTUP_TIMEOUT_S,
+                what="the live mill to roll",
+                poll_s=0.1,
+            )
         yield Server(url, settings, runtime, endpoint)
     finally:
         sys.setswitchinterval(switch_interval)
@@ -112,8 +127,9 @@ def live_server(tmp_path_factory):
 @pytest.fixture(scope="session")
 def guarded_server(tmp_path_factory):
     """A server with MILLSIM_API_TOKEN set and a run queue of two behind one worker."""
-    with running_server(tmp_path_factory.mktemp("guarded-runs"), mill="guarded", api_token="s3cret",
-                        max_queued_runs=2, workers=1) as server:
+    with running_server(
+        tmp_path_factory.mktemp("guarded-runs"), mill="guarded", api_token="s3cret", max_queued_runs=2, workers=1
+    ) as server:
         yield server
 
 

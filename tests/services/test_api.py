@@ -1,4 +1,5 @@
 """The REST API on a real uvicorn server: schedules, refusals in one line, the token, the body limit."""
+
 import copy
 import os
 
@@ -38,14 +39,21 @@ def test_post_schedule_takes_yaml(client):
     assert client.get(f"/schedules/{response.json()['id']}").json()["name"] == "api-yaml"
 
 
-@pytest.mark.parametrize("edit, detail", [
-    (lambda d: d["stands"][2].update(exit_thickness_mm=-1.0),
-     "stand F3 exit_thickness_mm: Input should be greater than 0"),
-    (lambda d: d["strip"].pop("width_mm"), "strip.width_mm: required field is missing"),
-    (lambda d: d["stands"][4].update(exit_thickness_mm=7.5),
-     "stand F5: exit_thickness_mm=7.5 is not thinner than its entry 7.28 mm"),
-    (lambda d: d.update(loopers=[{}] * 5), "loopers: 5 given, a mill of 7 stands needs 6"),
-])
+@pytest.mark.parametrize(
+    "edit, detail",
+    [
+        (
+            lambda d: d["stands"][2].update(exit_thickness_mm=-1.0),
+            "stand F3 exit_thickness_mm: Input should be greater than 0",
+        ),
+        (lambda d: d["strip"].pop("width_mm"), "strip.width_mm: required field is missing"),
+        (
+            lambda d: d["stands"][4].update(exit_thickness_mm=7.5),
+            "stand F5: exit_thickness_mm=7.5 is not thinner than its entry 7.28 mm",
+        ),
+        (lambda d: d.update(loopers=[{}] * 5), "loopers: 5 given, a mill of 7 stands needs 6"),
+    ],
+)
 def test_bad_schedule_is_422_naming_the_field(client, edit, detail):
     document = renamed("bad")
     edit(document)
@@ -70,6 +78,7 @@ def test_bodies_over_the_limit_are_413(live_server, client):
     def chunks():  # no Content-Length: counted as it streams in
         for _ in range(limit // 65536 + 2):
             yield b" " * 65536
+
     response = client.post("/schedules", content=chunks(), headers={"content-type": "application/json"})
     assert response.status_code == 413
     assert client.post("/schedules", json=renamed("small-after-large")).status_code == 201
@@ -79,12 +88,14 @@ def test_mutating_endpoints_need_the_token_when_it_is_set(guarded_server):
     with guarded_server.client() as anonymous:
         assert anonymous.get("/mill/state").status_code == 200
         assert anonymous.get("/schedules").status_code == 200
-        for method, path, body in [("POST", "/schedules", renamed("t")),
-                                   ("PUT", "/mill/loopers/2/setpoint", {"theta_deg": 21.0}),
-                                   ("PUT", "/mill/loopers/2/controller", {"controller": "hinf"}),
-                                   ("PUT", "/mill/schedule", {"schedule_id": "paper-table2"}),
-                                   ("POST", "/runs", {"scenario": "matched-bias"}),
-                                   ("DELETE", "/runs/0123456789abcdef", None)]:
+        for method, path, body in [
+            ("POST", "/schedules", renamed("t")),
+            ("PUT", "/mill/loopers/2/setpoint", {"theta_deg": 21.0}),
+            ("PUT", "/mill/loopers/2/controller", {"controller": "hinf"}),
+            ("PUT", "/mill/schedule", {"schedule_id": "paper-table2"}),
+            ("POST", "/runs", {"scenario": "matched-bias"}),
+            ("DELETE", "/runs/0123456789abcdef", None),
+        ]:
             response = anonymous.request(method, path, json=body)
             assert response.status_code == 401, (method, path)
             assert response.headers["www-authenticate"] == "Bearer"
@@ -97,9 +108,18 @@ def test_mutating_endpoints_need_the_token_when_it_is_set(guarded_server):
 
 def test_openapi_documents_every_route(client):
     spec = client.get("/openapi.json").json()
-    assert {"/schedules", "/schedules/{schedule_id}", "/mill/state", "/mill/schedule", "/mill/loopers/{n}/setpoint",
-            "/mill/loopers/{n}/controller", "/runs", "/runs/{run_id}", "/runs/{run_id}/archive",
-            "/runs/{run_id}/events"} <= set(spec["paths"])
+    assert {
+        "/schedules",
+        "/schedules/{schedule_id}",
+        "/mill/state",
+        "/mill/schedule",
+        "/mill/loopers/{n}/setpoint",
+        "/mill/loopers/{n}/controller",
+        "/runs",
+        "/runs/{run_id}",
+        "/runs/{run_id}/archive",
+        "/runs/{run_id}/events",
+    } <= set(spec["paths"])
     setpoint = spec["components"]["schemas"]["SetpointUpdate"]["properties"]
     assert set(setpoint) == {"theta_deg", "sigma_mpa"}
     assert client.get("/docs").status_code == 200

@@ -30,30 +30,51 @@ pytestmark = pytest.mark.timeout(60)
 
 REPO = Path(__file__).resolve().parents[2]
 LOOPER = {
-    "t": 0.0, "theta_deg": 20.1, "omega_deg_s": 0.01, "sigma_mpa": 5.2, "torque_knm": 1.3,
-    "speed_m_s": 5.1, "theta_ref_deg": 20.0, "sigma_ref_mpa": 5.0, "u0": [0.1, 0.2],
-    "u1": [0.3, 0.4], "s": [0.0, -0.5], "controller": "hinf", "seq": 0,
+    "t": 0.0,
+    "theta_deg": 20.1,
+    "omega_deg_s": 0.01,
+    "sigma_mpa": 5.2,
+    "torque_knm": 1.3,
+    "speed_m_s": 5.1,
+    "theta_ref_deg": 20.0,
+    "sigma_ref_mpa": 5.0,
+    "u0": [0.1, 0.2],
+    "u1": [0.3, 0.4],
+    "s": [0.0, -0.5],
+    "controller": "hinf",
+    "seq": 0,
 }
-STAND = {"t": 0.0, "speed_m_s": 5.0, "speed_ref_m_s": 5.0, "exit_thickness_mm": 3.2,
-         "forward_slip": 0.04, "seq": 0}
+STAND = {"t": 0.0, "speed_m_s": 5.0, "speed_ref_m_s": 5.0, "exit_thickness_mm": 3.2, "forward_slip": 0.04, "seq": 0}
 SCHEDULE = b"stands: 7\nstrip_width_m: 1.25\n"
 MS = 1_000_000
 
 
 def write_run(path, n_steps=200, **writer_options):
     """Two loopers and one stand at 1 kHz of simulated time, plus two events."""
-    with ArchiveWriter(path, metadata={"schedule": "demo", "controller": "hinf"},
-                       attachments={"schedule.yaml": SCHEDULE}, **writer_options) as archive:
+    with ArchiveWriter(
+        path,
+        metadata={"schedule": "demo", "controller": "hinf"},
+        attachments={"schedule.yaml": SCHEDULE},
+        **writer_options,
+    ) as archive:
         archive.write(keys.events(), "event", 0, {"t": 0.0, "kind": "schedule_loaded", "detail": "demo"})
         for step in range(n_steps):
             t = step * 1e-3
             for n in (1, 2):
-                archive.write(keys.looper_telemetry(n), "looper_telemetry", step * MS,
-                              {**LOOPER, "t": t, "seq": step, "u0": [step, -step]})
+                archive.write(
+                    keys.looper_telemetry(n),
+                    "looper_telemetry",
+                    step * MS,
+                    {**LOOPER, "t": t, "seq": step, "u0": [step, -step]},
+                )
             archive.write(keys.stand_telemetry(1), "stand_telemetry", step * MS, {**STAND, "t": t, "seq": step})
         archive.add_metadata("kpi", {"sigma_rms_mpa": "0.12"})
-        archive.write(keys.events(), "event", (n_steps - 1) * MS,
-                      {"t": (n_steps - 1) * 1e-3, "kind": "fault", "detail": "end", "looper": 2})
+        archive.write(
+            keys.events(),
+            "event",
+            (n_steps - 1) * MS,
+            {"t": (n_steps - 1) * 1e-3, "kind": "fault", "detail": "end", "looper": 2},
+        )
     return archive
 
 
@@ -63,8 +84,12 @@ def test_round_trip_counts_metadata_and_attachment(tmp_path):
     assert archive.stats() == {"written": 602, "dropped": 0, "queue_depth": 0}
     info = archive_info(path)
     assert info.complete and is_complete(path)
-    assert info.channels == {keys.events(): 2, keys.looper_telemetry(1): 200,
-                             keys.looper_telemetry(2): 200, keys.stand_telemetry(1): 200}
+    assert info.channels == {
+        keys.events(): 2,
+        keys.looper_telemetry(1): 200,
+        keys.looper_telemetry(2): 200,
+        keys.stand_telemetry(1): 200,
+    }
     assert info.message_count == 602
     assert (info.start_ns, info.end_ns) == (0, 199 * MS)
     assert info.duration_s == pytest.approx(0.199)
@@ -87,7 +112,8 @@ def test_file_has_one_jsonschema_per_kind_and_one_json_channel_per_topic(tmp_pat
     looper_props = json.loads(schemas["millsim.LooperTelemetry"].data)["properties"]
     assert set(looper_props) == set(LOOPER)
     assert sorted(c.topic for c in summary.channels.values()) == sorted(
-        [keys.events(), keys.looper_telemetry(1), keys.looper_telemetry(2), keys.stand_telemetry(1)])
+        [keys.events(), keys.looper_telemetry(1), keys.looper_telemetry(2), keys.stand_telemetry(1)]
+    )
     assert {c.message_encoding for c in summary.channels.values()} == {"json"}
     assert (attachment.name, attachment.media_type, attachment.data) == ("schedule.yaml", "application/yaml", SCHEDULE)
 
@@ -109,9 +135,25 @@ def test_export_csv_writes_one_flat_table_per_channel(tmp_path):
     with open(tmp_path / "csv" / "millsim_hsm_looper_1_telemetry.csv", newline="") as handle:
         rows = list(csv.DictReader(handle))
     assert len(rows) == 20
-    assert list(rows[0]) == ["log_time_s", "t", "theta_deg", "omega_deg_s", "sigma_mpa", "torque_knm",
-                             "speed_m_s", "theta_ref_deg", "sigma_ref_mpa", "u0_0", "u0_1", "u1_0",
-                             "u1_1", "s_0", "s_1", "controller", "seq"]
+    assert list(rows[0]) == [
+        "log_time_s",
+        "t",
+        "theta_deg",
+        "omega_deg_s",
+        "sigma_mpa",
+        "torque_knm",
+        "speed_m_s",
+        "theta_ref_deg",
+        "sigma_ref_mpa",
+        "u0_0",
+        "u0_1",
+        "u1_0",
+        "u1_1",
+        "s_0",
+        "s_1",
+        "controller",
+        "seq",
+    ]
     assert (rows[5]["log_time_s"], rows[5]["u0_1"], rows[5]["s_1"]) == ("0.005", "-5", "-0.5")
     with open(tmp_path / "csv" / "millsim_hsm_events.csv", newline="") as handle:
         events = list(csv.DictReader(handle))
@@ -126,7 +168,7 @@ def test_write_refuses_bad_input_naming_it(tmp_path):
         archive.write(keys.events(), "event", 0, {"t": 0.0, "kind": "fault", "detail": ""})
         with pytest.raises(ValueError, match="already carries 'event'"):
             archive.write(keys.events(), "looper_telemetry", 1, {})
-        with pytest.raises(ValueError, match="log_time_ns 0.5"):
+        with pytest.raises(ValueError, match=r"log_time_ns 0\.5"):
             archive.write(keys.events(), "event", 0.5, {})
         with pytest.raises(ValueError, match="'theta_deg'"):
             archive.write(keys.looper_telemetry(1), "looper_telemetry", 1, {"theta_deg": float("inf")})
@@ -147,10 +189,12 @@ def test_live_mode_drops_and_counts_when_the_disk_stalls(tmp_path, monkeypatch):
     archive = ArchiveWriter(tmp_path / "run.mcap", queue_size=4, block_when_full=False)
     entered, release = threading.Event(), threading.Event()
     write_item = archive._write_item
+
     def stalled(registry, item):
         entered.set()
         release.wait(10)
         write_item(registry, item)
+
     monkeypatch.setattr(archive, "_write_item", stalled)
     try:
         key = keys.looper_telemetry(1)
@@ -170,8 +214,9 @@ def test_live_mode_drops_and_counts_when_the_disk_stalls(tmp_path, monkeypatch):
 def chunk_spans(path):
     with open(path, "rb") as stream:
         summary = SeekingReader(stream).get_summary()
-    return sorted((c.chunk_start_offset, c.chunk_start_offset + c.chunk_length, c.message_end_time)
-                  for c in summary.chunk_indexes)
+    return sorted(
+        (c.chunk_start_offset, c.chunk_start_offset + c.chunk_length, c.message_end_time) for c in summary.chunk_indexes
+    )
 
 
 def test_archive_cut_mid_chunk_keeps_the_complete_chunks(tmp_path):
@@ -244,16 +289,25 @@ def test_archive_cli_info_and_export(tmp_path):
     path = tmp_path / "cli.mcap"
     writer = ArchiveWriter(path, metadata={"seed": "3"}, attachments={"schedule.yaml": b"name: x\n"})
     for k in range(10):
-        writer.write("millsim/hsm/looper/4/telemetry", "looper_telemetry", k * 1_000_000,
-                     {"t": k * 1e-3, "theta_deg": 20.0, "seq": k})
+        writer.write(
+            "millsim/hsm/looper/4/telemetry",
+            "looper_telemetry",
+            k * 1_000_000,
+            {"t": k * 1e-3, "theta_deg": 20.0, "seq": k},
+        )
     writer.close()
-    out = subprocess.run([sys.executable, "-m", "services.cli", "archive", "info", str(path)],
-                         capture_output=True, text=True, check=True)
+    out = subprocess.run(
+        [sys.executable, "-m", "services.cli", "archive", "info", str(path)], capture_output=True, text=True, check=True
+    )
     info = json.loads(out.stdout)
     assert info["channels"] == {"millsim/hsm/looper/4/telemetry": 10} and info["complete"]
     assert "schedule.yaml" in info["attachments"]
-    out = subprocess.run([sys.executable, "-m", "services.cli", "archive", "export", str(path), "--csv",
-                          str(tmp_path / "csv")], capture_output=True, text=True, check=True)
+    out = subprocess.run(
+        [sys.executable, "-m", "services.cli", "archive", "export", str(path), "--csv", str(tmp_path / "csv")],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
     csv_file = out.stdout.strip().splitlines()[0]
     from pathlib import Path
 

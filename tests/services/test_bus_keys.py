@@ -40,16 +40,19 @@ def test_setpoint_parser_inverts_the_builder():
     assert keys.parse_setpoint_key(keys.looper_setpoint(0, mill="m2"), mill="m2") == 0
 
 
-@pytest.mark.parametrize("key", [
-    "millsim/hsm/looper/4/telemetry",
-    "millsim/hsm/stand/4/setpoint",
-    "/millsim/hsm/looper/4/setpoint",
-    "millsim/hsm/looper/04/setpoint",
-    "millsim/hsm/looper/x/setpoint",
-    "millsim/hsm/looper/-1/setpoint",
-    "other/hsm/looper/1/setpoint",
-    "millsim/hsm/looper/1/setpoint/extra",
-])
+@pytest.mark.parametrize(
+    "key",
+    [
+        "millsim/hsm/looper/4/telemetry",
+        "millsim/hsm/stand/4/setpoint",
+        "/millsim/hsm/looper/4/setpoint",
+        "millsim/hsm/looper/04/setpoint",
+        "millsim/hsm/looper/x/setpoint",
+        "millsim/hsm/looper/-1/setpoint",
+        "other/hsm/looper/1/setpoint",
+        "millsim/hsm/looper/1/setpoint/extra",
+    ],
+)
 def test_setpoint_parser_rejects_other_keys(key):
     assert keys.parse_setpoint_key(key) is None
 
@@ -67,10 +70,12 @@ def test_telemetry_parser_names_unit_and_number():
 def test_keys_and_codec_do_not_import_zenoh():
     for name in ("keys.py", "codec.py"):
         tree = ast.parse((BUS_DIR / name).read_text())
-        imported = {alias.name.split(".")[0] for node in ast.walk(tree)
-                    if isinstance(node, ast.Import) for alias in node.names}
-        imported |= {node.module.split(".")[0] for node in ast.walk(tree)
-                     if isinstance(node, ast.ImportFrom) and node.module}
+        imported = {
+            alias.name.split(".")[0] for node in ast.walk(tree) if isinstance(node, ast.Import) for alias in node.names
+        }
+        imported |= {
+            node.module.split(".")[0] for node in ast.walk(tree) if isinstance(node, ast.ImportFrom) and node.module
+        }
         assert "zenoh" not in imported and "mcap" not in imported, name
 
 
@@ -86,12 +91,15 @@ def test_encode_accepts_numpy_values():
     assert codec.decode(data) == {"theta_deg": 20.5, "seq": 3, "u0": [1.0, 2.0]}
 
 
-@pytest.mark.parametrize("payload, field", [
-    ({"t": 0.0, "sigma_mpa": math.nan}, "'sigma_mpa'"),
-    ({"u1": [0.0, math.inf]}, "'u1[1]'"),
-    ({"nested": {"x": np.float64(-np.inf)}}, "'nested.x'"),
-    ({"u0": np.array([0.0, np.nan])}, "'u0[1]'"),
-])
+@pytest.mark.parametrize(
+    "payload, field",
+    [
+        ({"t": 0.0, "sigma_mpa": math.nan}, "'sigma_mpa'"),
+        ({"u1": [0.0, math.inf]}, "'u1[1]'"),
+        ({"nested": {"x": np.float64(-np.inf)}}, "'nested.x'"),
+        ({"u0": np.array([0.0, np.nan])}, "'u0[1]'"),
+    ],
+)
 def test_encode_refuses_non_finite_and_names_the_field(payload, field):
     with pytest.raises(ValueError, match=field.replace("[", r"\[").replace("]", r"\]")):
         codec.encode(payload)
@@ -102,13 +110,16 @@ def test_encode_refuses_unserialisable_values():
         codec.encode({"x": object()})
 
 
-@pytest.mark.parametrize("payload, reason", [
-    (b"{not json", "not JSON"),
-    (b"[1, 2]", "JSON list"),
-    (b'"text"', "JSON str"),
-    (b'{"x": NaN}', "NaN"),
-    (b"\xff\xfe", "not UTF-8"),
-])
+@pytest.mark.parametrize(
+    "payload, reason",
+    [
+        (b"{not json", "not JSON"),
+        (b"[1, 2]", "JSON list"),
+        (b'"text"', "JSON str"),
+        (b'{"x": NaN}', "NaN"),
+        (b"\xff\xfe", "not UTF-8"),
+    ],
+)
 def test_decode_refuses_with_one_line(payload, reason):
     with pytest.raises(ValueError, match=reason) as err:
         codec.decode(payload)
@@ -120,12 +131,15 @@ def test_decode_setpoint_accepts_either_field():
     assert codec.decode_setpoint(b'{"theta_deg": 21.5, "sigma_mpa": 6}') == {"theta_deg": 21.5, "sigma_mpa": 6.0}
 
 
-@pytest.mark.parametrize("payload, reason", [
-    (b"{}", "empty"),
-    (b'{"theta": 1}', "'theta' is unknown"),
-    (b'{"sigma_mpa": "6"}', "not a number"),
-    (b'{"sigma_mpa": true}', "not a number"),
-])
+@pytest.mark.parametrize(
+    "payload, reason",
+    [
+        (b"{}", "empty"),
+        (b'{"theta": 1}', "'theta' is unknown"),
+        (b'{"sigma_mpa": "6"}', "not a number"),
+        (b'{"sigma_mpa": true}', "not a number"),
+    ],
+)
 def test_decode_setpoint_refuses_bad_shapes(payload, reason):
     with pytest.raises(ValueError, match=reason):
         codec.decode_setpoint(payload)

@@ -1,6 +1,8 @@
 """The live mill behind a real server: telemetry over real Zenoh, setpoints by REST and by Zenoh put,
 controller switches and coil changes, and the coil archives read back with the mcap reader."""
+
 import concurrent.futures as cf
+import itertools
 import json
 import os
 import random
@@ -20,8 +22,21 @@ from services.settings import SCHEDULES_DIR
 
 pytestmark = [pytest.mark.service, pytest.mark.timeout(120)]
 
-LOOPER_FIELDS = {"t", "theta_deg", "omega_deg_s", "sigma_mpa", "torque_knm", "speed_m_s", "theta_ref_deg",
-                 "sigma_ref_mpa", "u0", "u1", "s", "controller", "seq"}
+LOOPER_FIELDS = {
+    "t",
+    "theta_deg",
+    "omega_deg_s",
+    "sigma_mpa",
+    "torque_knm",
+    "speed_m_s",
+    "theta_ref_deg",
+    "sigma_ref_mpa",
+    "u0",
+    "u1",
+    "s",
+    "controller",
+    "seq",
+}
 STAND_FIELDS = {"t", "speed_m_s", "speed_ref_m_s", "exit_thickness_mm", "forward_slip", "seq"}
 
 
@@ -51,7 +66,7 @@ def test_subscriber_sees_six_loopers_and_seven_stands_at_the_configured_rate(liv
         seqs = [p["seq"] for p in samples]
         assert seqs == list(range(seqs[0], seqs[0] + len(seqs))), f"looper {n}: gaps in seq"
         times = [p["t"] for p in samples]
-        assert max(b - a for a, b in zip(times, times[1:])) == pytest.approx(1.0 / rate_hz)
+        assert max(b - a for a, b in itertools.pairwise(times)) == pytest.approx(1.0 / rate_hz)
         assert samples[-1]["controller"] in ("ismc-hinf", "hinf")
     for n in range(1, 8):
         samples = [p for _, p in telemetry.of(keys.stand_telemetry(n, mill))]
@@ -69,9 +84,12 @@ def setpoint_delays_s(wait_for, telemetry, key, field, targets, send):
     for target in targets:
         sent = time.monotonic()
         send(target)
-        carries = lambda payload, target=target: payload[field] == pytest.approx(target)  # noqa: E731
-        arrived, _ = wait_for(lambda sent=sent, carries=carries: telemetry.first(key, carries, after=sent),
-                              timeout_s=2, what=f"{field}={target} in telemetry")
+        carries = lambda payload, target=target: payload[field] == pytest.approx(target)
+        arrived, _ = wait_for(
+            lambda sent=sent, carries=carries: telemetry.first(key, carries, after=sent),
+            timeout_s=2,
+            what=f"{field}={target} in telemetry",
+        )
         delays.append(arrived - sent)
     return delays
 
@@ -88,44 +106,61 @@ def test_rest_setpoint_shows_in_telemetry_within_100_ms(live_server, client, tel
     delays = setpoint_delays_s(wait_for, telemetry, keys.looper_telemetry(2, mill), "theta_ref_deg", targets, send)
     assert min(delays) < 0.100 and max(delays) < 1.0, delays
     assert looper_state(client, 2)["theta_ref_deg"] == pytest.approx(targets[-1])
-    changed = wait_for(lambda: [e for e in events_of(telemetry, mill, "setpoint_changed") if e["looper"] == 2],
-                       what="setpoint_changed")
+    changed = wait_for(
+        lambda: [e for e in events_of(telemetry, mill, "setpoint_changed") if e["looper"] == 2], what="setpoint_changed"
+    )
     assert changed[-1]["source"] == "rest" and changed[-1]["theta_ref_deg"] == pytest.approx(targets[-1])
 
 
-def test_zenoh_setpoint_put_shows_in_telemetry_within_100_ms(live_server, client, zenoh_session, telemetry,
-                                                            wait_for):
+def test_zenoh_setpoint_put_shows_in_telemetry_within_100_ms(live_server, client, zenoh_session, telemetry, wait_for):
     mill = live_server.mill
     publisher = publisher_for(wait_for, zenoh_session, keys.looper_setpoint(5, mill))
     targets = [7.5, 8.5, 8.25]
-    delays = setpoint_delays_s(wait_for, telemetry, keys.looper_telemetry(5, mill), "sigma_ref_mpa", targets,
-                               lambda target: publisher.put(json.dumps({"sigma_mpa": target})))
+    delays = setpoint_delays_s(
+        wait_for,
+        telemetry,
+        keys.looper_telemetry(5, mill),
+        "sigma_ref_mpa",
+        targets,
+        lambda target: publisher.put(json.dumps({"sigma_mpa": target})),
+    )
     assert min(delays) < 0.100 and max(delays) < 1.0, delays
     assert looper_state(client, 5)["sigma_ref_mpa"] == pytest.approx(targets[-1])
-    changed = wait_for(lambda: [e for e in events_of(telemetry, mill, "setpoint_changed") if e["looper"] == 5],
-                       what="setpoint_changed of looper 5")
+    changed = wait_for(
+        lambda: [e for e in events_of(telemetry, mill, "setpoint_changed") if e["looper"] == 5],
+        what="setpoint_changed of looper 5",
+    )
     assert changed[-1]["source"] == "zenoh" and changed[-1]["sigma_ref_mpa"] == pytest.approx(targets[-1])
 
 
-def test_invalid_setpoints_are_refused_with_the_reason_and_change_nothing(live_server, client, zenoh_session,
-                                                                          telemetry, wait_for):
+def test_invalid_setpoints_are_refused_with_the_reason_and_change_nothing(
+    live_server, client, zenoh_session, telemetry, wait_for
+):
     mill = live_server.mill
     before = looper_state(client, 3)
     response = client.put("/mill/loopers/3/setpoint", json={"theta_deg": 60.0})
     assert response.status_code == 422
     assert response.json()["detail"] == "looper 3: theta_deg=60 is outside its angle range (5, 45) deg"
-    assert client.put("/mill/loopers/3/setpoint", json={"sigma_mpa": -1}).json()["detail"].startswith(
-        "looper 3: sigma_mpa=-1 is outside (0, ")
+    assert (
+        client.put("/mill/loopers/3/setpoint", json={"sigma_mpa": -1})
+        .json()["detail"]
+        .startswith("looper 3: sigma_mpa=-1 is outside (0, ")
+    )
     assert client.put("/mill/loopers/3/setpoint", json={"theta": 20}).json()["detail"] == (
-        "theta: Extra inputs are not permitted")
+        "theta: Extra inputs are not permitted"
+    )
     assert client.put("/mill/loopers/9/setpoint", json={"theta_deg": 20}).status_code == 404
 
     publisher = publisher_for(wait_for, zenoh_session, keys.looper_setpoint(3, mill))
     publisher.put(json.dumps({"theta_deg": 60.0}))
     publisher.put(b"{not json")
     publisher.put(json.dumps({"theta_deg": 20.0, "speed": 3}))
-    refused = wait_for(lambda: (lambda e: e if len(e) >= 5 else None)(
-        [e for e in events_of(telemetry, mill, "input_refused") if e.get("looper") == 3]), what="five refusals")
+    refused = wait_for(
+        lambda: (lambda e: e if len(e) >= 5 else None)(
+            [e for e in events_of(telemetry, mill, "input_refused") if e.get("looper") == 3]
+        ),
+        what="five refusals",
+    )
     details = [e["detail"] for e in refused]
     assert "looper 3: theta_deg=60 is outside its angle range (5, 45) deg" in details
     assert any("not JSON" in d for d in details) and any("'speed' is unknown" in d for d in details)
@@ -153,12 +188,19 @@ def test_state_is_queryable_over_zenoh_and_the_mill_is_alive(live_server, zenoh_
 
 def test_controller_switch_is_synthesized_off_the_loop_then_applied(live_server, client, telemetry, wait_for):
     mill = live_server.mill
-    assert client.put("/mill/loopers/6/controller", json={"controller": "fuzzy"}).json()["detail"].startswith(
-        "controller: Input should be 'pid'")
+    assert (
+        client.put("/mill/loopers/6/controller", json={"controller": "fuzzy"})
+        .json()["detail"]
+        .startswith("controller: Input should be 'pid'")
+    )
     response = client.put("/mill/loopers/6/controller", json={"controller": "hinf"})
     assert response.status_code == 202 and response.json()["status"] == "synthesizing"
-    switched = wait_for(lambda: [e for e in events_of(telemetry, mill, "controller_switched") if e["looper"] == 6],
-                        timeout_s=60, what="controller_switched", poll_s=0.05)
+    switched = wait_for(
+        lambda: [e for e in events_of(telemetry, mill, "controller_switched") if e["looper"] == 6],
+        timeout_s=60,
+        what="controller_switched",
+        poll_s=0.05,
+    )
     assert switched[-1]["controller"] == "hinf" and switched[-1]["previous"] == "ismc-hinf"
     assert switched[-1]["gamma"] > 0
     t_switch = switched[-1]["t"]
@@ -185,21 +227,33 @@ def test_coil_change_synthesizes_then_switches_and_archives_each_coil(live_serve
     assert during["status"] == "synthesizing" and during["pending"]["schedule"]["name"] == "paper-table2-9mpa"
     assert during["rolling"] and during["coil"] == before["coil"]  # the old coil rolls on meanwhile
     assert client.put("/mill/schedule", json={"schedule_id": "paper-table2"}).status_code == 409
-    state = wait_for(lambda: (lambda s: s if s["coil"] > before["coil"] and s["status"] == "rolling" else None)(
-        client.get("/mill/state").json()), timeout_s=90, what="the new coil", poll_s=0.1)
+    state = wait_for(
+        lambda: (lambda s: s if s["coil"] > before["coil"] and s["status"] == "rolling" else None)(
+            client.get("/mill/state").json()
+        ),
+        timeout_s=90,
+        what="the new coil",
+        poll_s=0.1,
+    )
     assert state["schedule"]["name"] == "paper-table2-9mpa"
     assert all(lp["sigma_ref_mpa"] == sigma_mpa and lp["controller"] == "hinf" for lp in state["loopers"])
-    hit = wait_for(lambda: telemetry.first(keys.looper_telemetry(1, mill),
-                                           lambda p: p["sigma_ref_mpa"] == pytest.approx(sigma_mpa)),
-                   what="the new tension in telemetry")
+    hit = wait_for(
+        lambda: telemetry.first(
+            keys.looper_telemetry(1, mill), lambda p: p["sigma_ref_mpa"] == pytest.approx(sigma_mpa)
+        ),
+        what="the new tension in telemetry",
+    )
     assert hit[1]["controller"] == "hinf"
     loaded = [e for e in events_of(telemetry, mill, "schedule_loaded") if e["coil"] == state["coil"]]
     assert loaded and loaded[0]["schedule_id"] == state["schedule"]["id"]
 
     # the previous coil's archive is finished and complete; the new one is being written
     live_dir = live_server.settings.archive_dir / "live"
-    finished = wait_for(lambda: [p for p in sorted(live_dir.glob("*.mcap")) if archive_info(p).complete],
-                        timeout_s=10, what="a finished coil archive")
+    finished = wait_for(
+        lambda: [p for p in sorted(live_dir.glob("*.mcap")) if archive_info(p).complete],
+        timeout_s=10,
+        what="a finished coil archive",
+    )
     info = archive_info(finished[0])
     assert info.metadata["millsim"]["kind"] == "live-coil" and info.attachments == ["schedule.yaml"]
     gains = json.loads(info.metadata["millsim"]["controllers"])
@@ -251,19 +305,25 @@ def test_a_long_coil_is_archived_in_segments_with_no_sample_lost_between_them(ze
     design = design_coil(CoilPlan(stored.schedule, stored.id, stored.document, "ismc-hinf"))
     bus = ZenohBus.open("segments", listen=[zenoh_endpoint])
     designer = cf.ThreadPoolExecutor(1)
-    mill = LiveMill(LiveConfig(mill="segments", record_every=10, archive_dir=tmp_path, archive_segment_s=0.5), bus,
-                    designer)
+    mill = LiveMill(
+        LiveConfig(mill="segments", record_every=10, archive_dir=tmp_path, archive_segment_s=0.5), bus, designer
+    )
     try:
         mill.start()
         mill.install_coil(design)
-        wait_for(lambda: mill.state()["archive"] and mill.state()["archive"]["part"] >= 4, timeout_s=20,
-                 what="the fourth segment")
+        wait_for(
+            lambda: mill.state()["archive"] and mill.state()["archive"]["part"] >= 4,
+            timeout_s=20,
+            what="the fourth segment",
+        )
     finally:
         mill.close()
         bus.close()
         designer.shutdown()
-    infos = sorted((archive_info(p) for p in (tmp_path / "live").glob("*.mcap")),
-                   key=lambda info: int(info.metadata["millsim"]["part"]))
+    infos = sorted(
+        (archive_info(p) for p in (tmp_path / "live").glob("*.mcap")),
+        key=lambda info: int(info.metadata["millsim"]["part"]),
+    )
     parts = [info.path for info in infos]
     assert [p.name.endswith(f"-part{k:03d}.mcap") for k, p in enumerate(parts[1:], 2)] == [True] * (len(parts) - 1)
     assert all(info.complete for info in infos) and len(parts) >= 4

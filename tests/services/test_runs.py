@@ -1,5 +1,6 @@
 """Batch runs through the REST API: the pool, KPIs, MCAP archives read back with the mcap reader,
 progress events, cancellation, the bounded queue, and runs that survive a restart."""
+
 import asyncio
 import io
 import json
@@ -20,21 +21,44 @@ RATE_HZ = 50.0
 
 def short_scenario(name, duration_s=1.0, looper=None, seeds=None):
     """A 1 s run of the whole mill (or one looper's segment) with a tension disturbance from 0.2 s."""
-    doc = {"name": name, "schedule": "paper-table2.yaml", "duration_s": duration_s, "controllers": ["ismc-hinf"],
-           "disturbances": [{"channel": "w_xi_cm_s", "loopers": [looper or 3], "start_s": 0.2,
-                             "signal": {"kind": "constant", "value": -0.4}}]}
+    doc = {
+        "name": name,
+        "schedule": "paper-table2.yaml",
+        "duration_s": duration_s,
+        "controllers": ["ismc-hinf"],
+        "disturbances": [
+            {
+                "channel": "w_xi_cm_s",
+                "loopers": [looper or 3],
+                "start_s": 0.2,
+                "signal": {"kind": "constant", "value": -0.4},
+            }
+        ],
+    }
     if looper is not None:
         doc["looper"] = looper
     if seeds is not None:
         doc["seeds"] = seeds
-        doc["disturbances"].append({"channel": "e_t_knm", "loopers": [looper or 3], "start_s": 0.2,
-                                    "signal": {"kind": "noise", "low": -0.5, "high": 0.5}})
+        doc["disturbances"].append(
+            {
+                "channel": "e_t_knm",
+                "loopers": [looper or 3],
+                "start_s": 0.2,
+                "signal": {"kind": "noise", "low": -0.5, "high": 0.5},
+            }
+        )
     return doc
 
 
 def wait_finished(wait_for, client, run_id, timeout_s=120):
-    return wait_for(lambda: (lambda r: r if r["status"] in ("done", "failed", "cancelled") else None)(
-        client.get(f"/runs/{run_id}").json()), timeout_s=timeout_s, what=f"run {run_id} to finish", poll_s=0.2)
+    return wait_for(
+        lambda: (lambda r: r if r["status"] in ("done", "failed", "cancelled") else None)(
+            client.get(f"/runs/{run_id}").json()
+        ),
+        timeout_s=timeout_s,
+        what=f"run {run_id} to finish",
+        poll_s=0.2,
+    )
 
 
 def read_archive(client, run_id):
@@ -56,9 +80,10 @@ async def post_all(url, bodies):
 
 
 def test_twenty_runs_posted_at_once_all_finish_with_readable_archives(live_server, client, wait_for):
-    variants = [dict(looper=4) if i % 4 == 0 else dict(seeds=[1, 2]) if i % 4 == 1 else {} for i in range(20)]
-    bodies = [{"scenario": short_scenario(f"burst-{i}", **v), "archive_rate_hz": RATE_HZ}
-              for i, v in enumerate(variants)]
+    variants = [{"looper": 4} if i % 4 == 0 else {"seeds": [1, 2]} if i % 4 == 1 else {} for i in range(20)]
+    bodies = [
+        {"scenario": short_scenario(f"burst-{i}", **v), "archive_rate_hz": RATE_HZ} for i, v in enumerate(variants)
+    ]
     responses = asyncio.run(post_all(live_server.url, bodies))
     assert [r.status_code for r in responses] == [202] * 20, [r.text for r in responses if r.status_code != 202]
     assert all(r.json()["status"] in ("queued", "running") for r in responses)
@@ -100,8 +125,12 @@ def test_named_scenario_with_overridden_controllers(client, wait_for):
 
 
 def test_coil_change_run_continues_on_the_next_schedule(client, wait_for):
-    scenario = {**short_scenario("coils", duration_s=1.0), "schedule": "thin.yaml", "record_every": 10,
-                "events": [{"kind": "coil-change", "time_s": 0.5, "schedule": "medium.yaml"}]}
+    scenario = {
+        **short_scenario("coils", duration_s=1.0),
+        "schedule": "thin.yaml",
+        "record_every": 10,
+        "events": [{"kind": "coil-change", "time_s": 0.5, "schedule": "medium.yaml"}],
+    }
     response = client.post("/runs", json={"scenario": scenario, "archive_rate_hz": 10})
     assert response.status_code == 202, response.text
     run = wait_finished(wait_for, client, response.json()["id"])
@@ -115,19 +144,35 @@ def test_coil_change_to_an_unknown_schedule_is_422(client):
     assert response.status_code == 422 and "schedule: 'nope.yaml' is neither" in response.text, response.text
 
 
-@pytest.mark.parametrize("body, detail", [
-    ({"scenario": "no-such"}, "scenario: 'no-such' is not a scenario in scenarios/ ("),
-    ({"scenario": {**short_scenario("x"), "duration_s": -1}}, "duration_s: Input should be greater than 0"),
-    ({"scenario": short_scenario("x"), "controllers": ["fuzzy"]}, "controllers.0: controller: unknown name 'fuzzy'"),
-    ({"scenario": short_scenario("x"), "archive_rate_hz": 300},
-     "archive_rate_hz=300 must be 1000 Hz (the scenario's recording rate) divided by a whole number"),
-    ({"scenario": short_scenario("x"), "schedule": "../../etc/passwd"},
-     "schedule: '../../etc/passwd' is neither a stored schedule id nor a file in schedules/"),
-    ({"scenario": {**short_scenario("x"), "duration_s": 5000}}, "above the limit of 3600 s per run"),
-    ({"scenario": {**short_scenario("x"), "events": [{"kind": "setpoint", "time_s": 0.5, "looper": 3,
-                                                       "theta_deg": 80}]}},
-     "events.0 (setpoint): looper 3: theta_deg=80 is outside its angle range (5, 45) deg"),
-])
+@pytest.mark.parametrize(
+    "body, detail",
+    [
+        ({"scenario": "no-such"}, "scenario: 'no-such' is not a scenario in scenarios/ ("),
+        ({"scenario": {**short_scenario("x"), "duration_s": -1}}, "duration_s: Input should be greater than 0"),
+        (
+            {"scenario": short_scenario("x"), "controllers": ["fuzzy"]},
+            "controllers.0: controller: unknown name 'fuzzy'",
+        ),
+        (
+            {"scenario": short_scenario("x"), "archive_rate_hz": 300},
+            "archive_rate_hz=300 must be 1000 Hz (the scenario's recording rate) divided by a whole number",
+        ),
+        (
+            {"scenario": short_scenario("x"), "schedule": "../../etc/passwd"},
+            "schedule: '../../etc/passwd' is neither a stored schedule id nor a file in schedules/",
+        ),
+        ({"scenario": {**short_scenario("x"), "duration_s": 5000}}, "above the limit of 3600 s per run"),
+        (
+            {
+                "scenario": {
+                    **short_scenario("x"),
+                    "events": [{"kind": "setpoint", "time_s": 0.5, "looper": 3, "theta_deg": 80}],
+                }
+            },
+            "events.0 (setpoint): looper 3: theta_deg=80 is outside its angle range (5, 45) deg",
+        ),
+    ],
+)
 def test_bad_runs_are_422_naming_the_field(client, body, detail):
     response = client.post("/runs", json=body)
     assert response.status_code == 422
@@ -136,8 +181,9 @@ def test_bad_runs_are_422_naming_the_field(client, body, detail):
 
 
 def test_progress_streams_as_server_sent_events(live_server, client):
-    run_id = client.post("/runs", json={"scenario": short_scenario("sse", duration_s=4.0),
-                                        "archive_rate_hz": 10}).json()["id"]
+    run_id = client.post(
+        "/runs", json={"scenario": short_scenario("sse", duration_s=4.0), "archive_rate_hz": 10}
+    ).json()["id"]
     events = []
     with client.stream("GET", f"/runs/{run_id}/events") as stream:
         assert stream.headers["content-type"].startswith("text/event-stream")
@@ -155,8 +201,9 @@ def test_progress_streams_as_server_sent_events(live_server, client):
 
 
 def test_delete_cancels_a_run_then_forgets_it(client):
-    run_id = client.post("/runs", json={"scenario": short_scenario("long", duration_s=600.0),
-                                        "archive_rate_hz": 1}).json()["id"]
+    run_id = client.post(
+        "/runs", json={"scenario": short_scenario("long", duration_s=600.0), "archive_rate_hz": 1}
+    ).json()["id"]
     cancelled = client.delete(f"/runs/{run_id}")
     assert cancelled.status_code == 200 and cancelled.json()["status"] == "cancelled"
     assert client.get(f"/runs/{run_id}").json()["status"] == "cancelled"
@@ -182,8 +229,7 @@ def test_full_queue_answers_503_with_retry_after_and_loses_no_accepted_run(guard
 
 def test_runs_accepted_before_a_stop_finish_after_a_restart(tmp_path, wait_for):
     store = ScheduleStore(None)
-    prepared = prepare_run(short_scenario("restart", duration_s=30.0), None, store.resolve_for_run,
-                           archive_rate_hz=10)
+    prepared = prepare_run(short_scenario("restart", duration_s=30.0), None, store.resolve_for_run, archive_rate_hz=10)
     first = RunQueue(tmp_path, "hsm", workers=1, max_queued=4)
     first.start()
     ids = [first.submit(prepared).id for _ in range(2)]
@@ -193,8 +239,14 @@ def test_runs_accepted_before_a_stop_finish_after_a_restart(tmp_path, wait_for):
     second = RunQueue(tmp_path, "hsm", workers=1, max_queued=4)
     second.start()
     try:
-        finished = wait_for(lambda: (lambda rs: rs if all(r.status == "done" for r in rs) else None)(
-            [second.get(run_id) for run_id in ids]), timeout_s=120, what="the resumed runs", poll_s=0.2)
+        finished = wait_for(
+            lambda: (lambda rs: rs if all(r.status == "done" for r in rs) else None)(
+                [second.get(run_id) for run_id in ids]
+            ),
+            timeout_s=120,
+            what="the resumed runs",
+            poll_s=0.2,
+        )
         assert all((tmp_path / f"{r.id}.mcap").is_file() for r in finished)
         assert all(r.channels[keys.looper_telemetry(3, "hsm.ismc-hinf.seed0")] == 300 for r in finished)
     finally:

@@ -14,9 +14,19 @@ from services.bus.zenoh_bus import BusError, ZenohBus, build_config
 pytestmark = [pytest.mark.service, pytest.mark.timeout(30)]
 
 LOOPER_SAMPLE = {
-    "t": 0.0, "theta_deg": 20.1, "omega_deg_s": 0.01, "sigma_mpa": 5.2, "torque_knm": 1.3,
-    "speed_m_s": 5.1, "theta_ref_deg": 20.0, "sigma_ref_mpa": 5.0, "u0": [0.1, 0.2],
-    "u1": [0.3, 0.4], "s": [0.0, 0.0], "controller": "hinf", "seq": 0,
+    "t": 0.0,
+    "theta_deg": 20.1,
+    "omega_deg_s": 0.01,
+    "sigma_mpa": 5.2,
+    "torque_knm": 1.3,
+    "speed_m_s": 5.1,
+    "theta_ref_deg": 20.0,
+    "sigma_ref_mpa": 5.0,
+    "u0": [0.1, 0.2],
+    "u1": [0.3, 0.4],
+    "s": [0.0, 0.0],
+    "controller": "hinf",
+    "seq": 0,
 }
 
 
@@ -82,11 +92,13 @@ def subscribe_and_sync(bus, remote, topics):
     """Subscribe `remote` to the mill and publish probes until each topic has reached it."""
     collector = Collector()
     subscriber = remote.declare_subscriber(keys.everything(), collector)
+
     def all_arrived():
         for key in topics:
             if collector.count(key) == 0:
                 bus.publish(key, {"seq": -1})
         return all(collector.count(key) for key in topics)
+
     wait_for(all_arrived, what="the subscription to reach the bus")
     wait_for(lambda: bus.stats()["queue_depth"] == 0, what="probes to leave")
     time.sleep(0.1)  # let in-flight probes land before counting
@@ -116,8 +128,9 @@ def test_client_mode_needs_a_router_to_connect_to():
 
 def test_config_file_is_the_base_and_arguments_override_it(tmp_path):
     path = tmp_path / "zenoh.json5"
-    path.write_text('{ mode: "peer", listen: { endpoints: ["tcp/127.0.0.1:9"] }, '
-                    'scouting: { multicast: { enabled: true } } }')
+    path.write_text(
+        '{ mode: "peer", listen: { endpoints: ["tcp/127.0.0.1:9"] }, scouting: { multicast: { enabled: true } } }'
+    )
     conf = build_config(config_file=path)
     assert config_value(conf, "listen/endpoints") == ["tcp/127.0.0.1:9"]
     assert config_value(conf, "scouting/multicast/enabled") is False
@@ -161,10 +174,12 @@ def test_full_queue_drops_and_counts(endpoint, monkeypatch):
     try:
         entered, release = threading.Event(), threading.Event()
         send = bus._send_batch
+
         def stalled_send(batch):  # the network is stuck: the sender holds its batch
             entered.set()
             release.wait(10)
             send(batch)
+
         monkeypatch.setattr(bus, "_send_batch", stalled_send)
         key = keys.looper_telemetry(1)
         assert bus.publish(key, {"seq": 0})
@@ -194,7 +209,8 @@ def test_events_carry_kind_and_detail(bus, remote):
     wait_for(lambda: collector.count(keys.events()) == 1, what="the event")
     with collector.lock:
         assert collector.samples[keys.events()] == [
-            {"t": 1.25, "kind": "controller_switched", "detail": "hinf -> ismc", "looper": 3}]
+            {"t": 1.25, "kind": "controller_switched", "detail": "hinf -> ismc", "looper": 3}
+        ]
 
 
 def put_when_matched(remote, key, payloads):
@@ -209,8 +225,9 @@ def put_when_matched(remote, key, payloads):
 def test_setpoints_reach_the_callback_and_bad_ones_carry_an_error(bus, remote):
     received = []
     bus.on_setpoint(lambda looper, payload, error: received.append((looper, payload, error)))
-    put_when_matched(remote, keys.looper_setpoint(3), [
-        b'{"theta_deg": 21.0, "sigma_mpa": 6.5}', b"{oops", b'{"theta": 1}'])
+    put_when_matched(
+        remote, keys.looper_setpoint(3), [b'{"theta_deg": 21.0, "sigma_mpa": 6.5}', b"{oops", b'{"theta": 1}']
+    )
     wait_for(lambda: len(received) == 3, what="three setpoints")
     assert received[0] == (3, {"theta_deg": 21.0, "sigma_mpa": 6.5}, None)
     assert received[1][:2] == (3, None) and "not JSON" in received[1][2]
@@ -250,6 +267,7 @@ def test_state_queryable_answers_with_the_snapshot(bus, remote):
 def test_state_queryable_reports_a_failing_snapshot_as_an_error(bus, remote):
     def broken():
         raise RuntimeError("mill not started")
+
     bus.serve_state(broken)
     replies = get_replies(remote, keys.state())
     assert replies[0].ok is None
@@ -259,8 +277,10 @@ def test_state_queryable_reports_a_failing_snapshot_as_an_error(bus, remote):
 def test_liveliness_token_is_visible_until_close(endpoint, remote):
     bus = ZenohBus.open(listen=[endpoint])
     try:
+
         def alive_keys():
             return [str(r.ok.key_expr) for r in remote.liveliness().get(keys.alive(), timeout=1.0) if r.ok]
+
         wait_for(lambda: alive_keys() == [keys.alive()], what="the liveliness token")
     finally:
         bus.close()

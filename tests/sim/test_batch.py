@@ -1,4 +1,5 @@
 """The batch mode: members advanced together give the trajectories they would have alone."""
+
 import numpy as np
 import pytest
 
@@ -21,16 +22,26 @@ FIELDS = ("k", "x", "u", "u0", "u1", "s", "theta_ref", "sigma_ref", "speed_ff", 
 def plantwide():
     scenario = load_scenario(SCENARIOS / "plantwide-paper.yaml")
     p = build_mill(scenario, load_schedule(SCHEDULES / scenario.schedule))
-    designs = {name: design_loopers(p, ControllerSet(label=name, default=name, loopers=over))
-               for name, over in (("ismc-hinf", {}), ("hinf", {3: "pid"}))}
+    designs = {
+        name: design_loopers(p, ControllerSet(label=name, default=name, loopers=over))
+        for name, over in (("ismc-hinf", {}), ("hinf", {3: "pid"}))
+    }
     return scenario, p, designs
 
 
 def _members(scenario, p, designs):
     """Five runs: different seeds, different controller sets, one with the speed cascade."""
     op = trim_mill(p)
-    spec = [(1, "ismc-hinf", False), (2, "hinf", False), (3, "ismc-hinf", True), (4, "hinf", True), (5, "ismc-hinf", False)]
-    return [BatchMember(p, designs[name], DisturbanceTable(scenario, p, op, seed), cascade) for seed, name, cascade in spec]
+    spec = [
+        (1, "ismc-hinf", False),
+        (2, "hinf", False),
+        (3, "ismc-hinf", True),
+        (4, "hinf", True),
+        (5, "ismc-hinf", False),
+    ]
+    return [
+        BatchMember(p, designs[name], DisturbanceTable(scenario, p, op, seed), cascade) for seed, name, cascade in spec
+    ]
 
 
 def _alone(member: BatchMember, record_every: int) -> Simulation:
@@ -73,8 +84,10 @@ def test_batch_members_match_their_runs_alone(plantwide):
 def test_members_of_several_chunks_and_a_spare_lane_match_their_runs_alone(plantwide):
     scenario, p, designs = plantwide
     op = trim_mill(p)
-    members = [BatchMember(p, designs["ismc-hinf" if seed % 2 else "hinf"], DisturbanceTable(scenario, p, op, seed))
-               for seed in range(1, 14)]
+    members = [
+        BatchMember(p, designs["ismc-hinf" if seed % 2 else "hinf"], DisturbanceTable(scenario, p, op, seed))
+        for seed in range(1, 14)
+    ]
     batch = BatchSimulation(members)
     assert batch.arrays.x.shape[0] * batch.arrays.width > len(members)  # two chunks, one spare lane
     blocks = batch.advance(1200)
@@ -134,7 +147,8 @@ def test_a_member_is_advanced_by_its_batch_only(plantwide):
 def test_members_must_share_the_mill(plantwide):
     scenario, p, designs = plantwide
     thin = build_mill(scenario, load_schedule(SCHEDULES / "thin.yaml"))
-    other = BatchMember(thin, design_loopers(thin, scenario.controller_sets()[0]),
-                        DisturbanceTable(scenario, thin, trim_mill(thin), 1))
-    with pytest.raises(ScenarioError, match="members.1: a batch runs one mill"):
+    other = BatchMember(
+        thin, design_loopers(thin, scenario.controller_sets()[0]), DisturbanceTable(scenario, thin, trim_mill(thin), 1)
+    )
+    with pytest.raises(ScenarioError, match=r"members\.1: a batch runs one mill"):
         BatchSimulation([_members(scenario, p, designs)[0], other])

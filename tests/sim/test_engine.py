@@ -1,4 +1,5 @@
 """The compiled engine against things it did not write: the numpy reference rhs and scipy's solve_ivp."""
+
 import numpy as np
 import pytest
 
@@ -49,8 +50,10 @@ def _closed_loop(scenario_file, label, seconds):
     p = build_mill(scenario, load_schedule(SCHEDULES / scenario.schedule))
     cs = next(c for c in scenario.controller_sets() if c.label == label)
     controllers = design_loopers(p, cs)
-    make = lambda: Simulation(p, controllers, period_s=scenario.control_period_s)  # noqa: E731
-    dist = DisturbanceTable(scenario, p, make().op, scenario.seed).block(0, int(round(seconds / scenario.control_period_s)))
+    make = lambda: Simulation(p, controllers, period_s=scenario.control_period_s)
+    dist = DisturbanceTable(scenario, p, make().op, scenario.seed).block(
+        0, int(round(seconds / scenario.control_period_s))
+    )
     return make, dist
 
 

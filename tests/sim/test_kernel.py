@@ -1,5 +1,6 @@
 """The compiled kernel against readable references: the numpy plant rhs, numpy's sin/cos, and a plain
 numpy implementation of the sampled controllers (eqs 24-26), one mill or many side by side."""
+
 import numpy as np
 import pytest
 
@@ -95,15 +96,25 @@ class NumpyControllers:
         for j in range(m - 1, -1, -1):
             if not b.angle_lost[j]:
                 self.theta_est[j] = x[j]
-            xj = np.array([self.q[j], (self.theta_est[j] - b.theta_ref[j]) / DEG, x[m + j] / DEG, self.p[j],
-                           (x[2 * m + j] + b.sigma_bias[j] - b.sigma_ref[j]) / MPA, (x[3 * m + j] - b.torque_ff[j]) / KNM,
-                           (x[4 * m + j] - b.speed_ff[j]) / CM_S])
+            xj = np.array(
+                [
+                    self.q[j],
+                    (self.theta_est[j] - b.theta_ref[j]) / DEG,
+                    x[m + j] / DEG,
+                    self.p[j],
+                    (x[2 * m + j] + b.sigma_bias[j] - b.sigma_ref[j]) / MPA,
+                    (x[3 * m + j] - b.torque_ff[j]) / KNM,
+                    (x[4 * m + j] - b.speed_ff[j]) / CM_S,
+                ]
+            )
             u0[j] = b.gain[j] @ xj
             if b.sliding[j]:
                 if not self.started[j]:
                     self.r[j], self.started[j] = xj, True
                 else:
-                    self.r[j] += period * (self.a_nom[j] @ (0.5 * (self.x_prev[j] + xj)) + self.b_nom[j] @ self.u_nom[j])
+                    self.r[j] += period * (
+                        self.a_nom[j] @ (0.5 * (self.x_prev[j] + xj)) + self.b_nom[j] @ self.u_nom[j]
+                    )
                 s[j] = b.g_proj[j] @ (xj - self.r[j])
                 u1[j] = -b.rho[j] * s[j] / (np.linalg.norm(s[j]) + b.epsilon[j])
             else:

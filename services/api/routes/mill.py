@@ -1,12 +1,21 @@
 """``/mill``: the live mill's state, setpoints, controller switches and coil changes."""
+
 import asyncio
 
 from fastapi import APIRouter, HTTPException, status
 from fastapi.concurrency import run_in_threadpool
 
 from services.api.deps import MillDep, Mutating, StoreDep
-from services.api.schemas import (CoilAccepted, CoilChange, ControllerAccepted, ControllerUpdate, MillState, Problem,
-                                  SetpointPublic, SetpointUpdate)
+from services.api.schemas import (
+    CoilAccepted,
+    CoilChange,
+    ControllerAccepted,
+    ControllerUpdate,
+    MillState,
+    Problem,
+    SetpointPublic,
+    SetpointUpdate,
+)
 from services.live import CoilPlan
 
 router = APIRouter(prefix="/mill", tags=["mill"])
@@ -27,23 +36,38 @@ async def put_setpoint(n: int, body: SetpointUpdate, mill: MillDep):
     future = mill.request_setpoint(n, body.theta_deg, body.sigma_mpa, source="rest")
     try:
         applied = await asyncio.wait_for(asyncio.wrap_future(future), SETPOINT_TIMEOUT_S)
-    except asyncio.TimeoutError:
-        raise HTTPException(status.HTTP_504_GATEWAY_TIMEOUT,
-                            f"mill: the setpoint was not applied within {SETPOINT_TIMEOUT_S:g} s") from None
-    return {"looper": applied.looper, "theta_ref_deg": applied.theta_ref_deg, "sigma_ref_mpa": applied.sigma_ref_mpa,
-            "t_s": applied.t_s}
+    except TimeoutError:
+        raise HTTPException(
+            status.HTTP_504_GATEWAY_TIMEOUT, f"mill: the setpoint was not applied within {SETPOINT_TIMEOUT_S:g} s"
+        ) from None
+    return {
+        "looper": applied.looper,
+        "theta_ref_deg": applied.theta_ref_deg,
+        "sigma_ref_mpa": applied.sigma_ref_mpa,
+        "t_s": applied.t_s,
+    }
 
 
-@router.put("/loopers/{n}/controller", status_code=status.HTTP_202_ACCEPTED, response_model=ControllerAccepted,
-            dependencies=[Mutating], responses=_REFUSALS)
+@router.put(
+    "/loopers/{n}/controller",
+    status_code=status.HTTP_202_ACCEPTED,
+    response_model=ControllerAccepted,
+    dependencies=[Mutating],
+    responses=_REFUSALS,
+)
 async def put_controller(n: int, body: ControllerUpdate, mill: MillDep):
     """Synthesise off the real-time loop, then switch bumplessly (``Simulation.switch_controller``)."""
     _check_looper(mill, n)
     return mill.request_controller(n, body.controller, source="rest")
 
 
-@router.put("/schedule", status_code=status.HTTP_202_ACCEPTED, response_model=CoilAccepted, dependencies=[Mutating],
-            responses=_REFUSALS)
+@router.put(
+    "/schedule",
+    status_code=status.HTTP_202_ACCEPTED,
+    response_model=CoilAccepted,
+    dependencies=[Mutating],
+    responses=_REFUSALS,
+)
 async def put_schedule(body: CoilChange, mill: MillDep, store: StoreDep):
     """A coil change: trim and synthesis run in the design process; the mill switches when they are ready."""
     if body.schedule is not None:
@@ -58,5 +82,6 @@ async def put_schedule(body: CoilChange, mill: MillDep, store: StoreDep):
 def _check_looper(mill, n: int) -> None:
     numbers = mill.looper_numbers()
     if n not in numbers:
-        raise HTTPException(status.HTTP_404_NOT_FOUND,
-                            f"looper: {n} is not a looper of this mill ({numbers[0]}..{numbers[-1]})")
+        raise HTTPException(
+            status.HTTP_404_NOT_FOUND, f"looper: {n} is not a looper of this mill ({numbers[0]}..{numbers[-1]})"
+        )

@@ -1,4 +1,5 @@
 """``/runs``: batch runs of scenarios, faster than real time, with KPIs, archives and progress events."""
+
 import asyncio
 import json
 import time
@@ -23,14 +24,30 @@ def public(record) -> dict:
     return out
 
 
-@router.post("", status_code=status.HTTP_202_ACCEPTED, response_model=RunPublic, dependencies=[Mutating],
-             responses={401: {"model": Problem}, 413: {"model": Problem}, 422: {"model": Problem},
-                        503: {"model": Problem, "description": "queue full; see Retry-After"}})
+@router.post(
+    "",
+    status_code=status.HTTP_202_ACCEPTED,
+    response_model=RunPublic,
+    dependencies=[Mutating],
+    responses={
+        401: {"model": Problem},
+        413: {"model": Problem},
+        422: {"model": Problem},
+        503: {"model": Problem, "description": "queue full; see Retry-After"},
+    },
+)
 async def create_run(body: RunCreate, response: Response, jobs: JobsDep, store: StoreDep, settings: SettingsDep):
     """Validate the scenario and its schedule, then queue it; 503 with Retry-After when the queue is full."""
     prepared = await run_in_threadpool(
-        prepare_run, body.scenario, body.schedule, store.resolve_for_run, controllers=body.controllers,
-        seeds=body.seeds, archive_rate_hz=body.archive_rate_hz, max_run_sim_s=settings.max_run_sim_s)
+        prepare_run,
+        body.scenario,
+        body.schedule,
+        store.resolve_for_run,
+        controllers=body.controllers,
+        seeds=body.seeds,
+        archive_rate_hz=body.archive_rate_hz,
+        max_run_sim_s=settings.max_run_sim_s,
+    )
     record = await run_in_threadpool(jobs.submit, prepared)
     response.headers["Location"] = f"/runs/{record.id}"
     return public(record)
@@ -52,9 +69,16 @@ async def get_archive(run_id: str, jobs: JobsDep):
     return FileResponse(jobs.archive_path(run_id), media_type="application/x-mcap", filename=f"{run_id}.mcap")
 
 
-@router.delete("/{run_id}", response_model=RunPublic, dependencies=[Mutating],
-               responses={204: {"description": "a finished run and its archive were deleted"},
-                          401: {"model": Problem}, 404: {"model": Problem}})
+@router.delete(
+    "/{run_id}",
+    response_model=RunPublic,
+    dependencies=[Mutating],
+    responses={
+        204: {"description": "a finished run and its archive were deleted"},
+        401: {"model": Problem},
+        404: {"model": Problem},
+    },
+)
 async def delete_run(run_id: str, jobs: JobsDep):
     """Cancel a queued or running run (200 with it), or delete a finished one and its archive (204)."""
     record = await run_in_threadpool(jobs.cancel_or_delete, run_id)
@@ -67,8 +91,11 @@ async def delete_run(run_id: str, jobs: JobsDep):
 async def run_events(run_id: str, request: Request, jobs: JobsDep):
     """Server-sent events: one per change of status or progress (event name = status), until it finishes."""
     jobs.get(run_id)  # 404 before the stream starts
-    return StreamingResponse(_progress_stream(run_id, request, jobs), media_type="text/event-stream",
-                             headers={"Cache-Control": "no-cache", "X-Accel-Buffering": "no"})
+    return StreamingResponse(
+        _progress_stream(run_id, request, jobs),
+        media_type="text/event-stream",
+        headers={"Cache-Control": "no-cache", "X-Accel-Buffering": "no"},
+    )
 
 
 async def _progress_stream(run_id: str, request: Request, jobs):
@@ -81,8 +108,10 @@ async def _progress_stream(run_id: str, request: Request, jobs):
             return
         if record.version != version:
             version, last_sent = record.version, time.monotonic()
-            yield _sse(record.status, {"id": record.id, "status": record.status, "progress": record.progress,
-                                       "message": record.message})
+            yield _sse(
+                record.status,
+                {"id": record.id, "status": record.status, "progress": record.progress, "message": record.message},
+            )
         elif time.monotonic() - last_sent > KEEPALIVE_S:
             last_sent = time.monotonic()
             yield ": keepalive\n\n"

@@ -1,4 +1,5 @@
 """``/schedules``: store validated rolling schedules (JSON or YAML bodies) and read them back."""
+
 import json
 
 import yaml
@@ -11,9 +12,16 @@ from services.api.schemas import Problem, ScheduleDetail, SchedulePublic
 
 router = APIRouter(prefix="/schedules", tags=["schedules"])
 
-_BODY_DOC = {"requestBody": {"required": True, "description": "a schedule document, as in schedules/*.yaml",
-                             "content": {"application/json": {"schema": {"type": "object"}},
-                                         "application/yaml": {"schema": {"type": "object"}}}}}
+_BODY_DOC = {
+    "requestBody": {
+        "required": True,
+        "description": "a schedule document, as in schedules/*.yaml",
+        "content": {
+            "application/json": {"schema": {"type": "object"}},
+            "application/yaml": {"schema": {"type": "object"}},
+        },
+    }
+}
 _REFUSALS = {401: {"model": Problem}, 413: {"model": Problem}, 422: {"model": Problem}}
 
 
@@ -39,8 +47,14 @@ def _refuse_constant(name: str):
     raise ScheduleError(f"body: {name} is not a JSON number")
 
 
-@router.post("", status_code=status.HTTP_201_CREATED, response_model=SchedulePublic, dependencies=[Mutating],
-             openapi_extra=_BODY_DOC, responses=_REFUSALS)
+@router.post(
+    "",
+    status_code=status.HTTP_201_CREATED,
+    response_model=SchedulePublic,
+    dependencies=[Mutating],
+    openapi_extra=_BODY_DOC,
+    responses=_REFUSALS,
+)
 async def create_schedule(request: Request, response: Response, store: StoreDep):
     """Validate with ``millsim.schedule.parse_schedule`` and store; the same schedule keeps its id."""
     body = await request.body()
