@@ -9,7 +9,7 @@ Tension sigma_j enters the forward slip of stand j (front tension) and of stand 
 so every tension rate depends on its neighbours. With one looper and two stands this is exactly the
 paper's single-looper model, the neighbour tensions being the boundary tensions.
 
-This is the readable reference right-hand side; ``millsim.sim.fast`` is tested against it.
+This is the readable reference right-hand side; ``millsim.sim.plant_kernel`` is tested against it.
 """
 
 from dataclasses import dataclass

@@ -7,7 +7,6 @@ events (setpoints, controller switches, faults) are applied between blocks. ``mi
 advances many of them together through the same kernel.
 """
 
-import math
 import sys
 from dataclasses import dataclass
 
@@ -18,76 +17,71 @@ from millsim.errors import MillsimError, ScenarioError, SetpointError
 from millsim.params import MillParams, entry_thickness_per_stand
 from millsim.physics.mill import layout_of
 from millsim.physics.trim import OperatingPoint, trim_mill
-from millsim.sim import kernel
-from millsim.units import PAPER_INPUT_SI_PER_UNIT, PAPER_STATE_SI_PER_UNIT
+from millsim.sim import kernel, slots
 
 STATUS_NAMES = {kernel.OK: "ok", kernel.DIVERGED: "diverged", kernel.SLACK: "slack"}
 
 
 def pack_plant(p: MillParams) -> np.ndarray:
-    """The kernel's plant table (``kernel.P_*`` rows by stand) of a mill; looper rows fill n - 1 columns."""
+    """The kernel's plant table (``slots.PLANT`` rows by stand) of a mill; looper rows fill n - 1 columns."""
     st, lp = p.stands, p.loopers
     n, m = p.n_stands, p.n_loopers
     g, rho, width = p.gravity_m_s2, p.strip.density_kg_m3, p.strip.width_m
-    plant = np.zeros((kernel.PLANT_ROWS, n))
-    plant[kernel.P_ENTRY_H] = entry_thickness_per_stand(p)
-    plant[kernel.P_EXIT_H] = st.exit_thickness_m
-    plant[kernel.P_ROLL_RADIUS] = st.work_roll_radius_m
-    plant[kernel.P_RESISTANCE] = st.deformation_resistance_pa
-    plant[kernel.P_INV_T_ASR] = 1.0 / st.asr_time_constant_s
-    plant[kernel.P_WIDTH] = width
+    plant = np.zeros((slots.PLANT_ROWS, n))
+    plant[slots.P_ENTRY_H] = entry_thickness_per_stand(p)
+    plant[slots.P_EXIT_H] = st.exit_thickness_m
+    plant[slots.P_ROLL_RADIUS] = st.work_roll_radius_m
+    plant[slots.P_RESISTANCE] = st.deformation_resistance_pa
+    plant[slots.P_INV_T_ASR] = 1.0 / st.asr_time_constant_s
+    plant[slots.P_WIDTH] = width
     looper_rows = {
-        kernel.P_ARM: lp.arm_length_m,
-        kernel.P_LIFT0: lp.roll_radius_m - lp.pivot_depth_m,
-        kernel.P_UP_DIST: lp.upstream_distance_m,
-        kernel.P_DOWN_DIST: lp.downstream_distance_m,
-        kernel.P_E_OVER_SPAN: p.strip.youngs_modulus_pa / lp.span_m,
-        kernel.P_INV_INERTIA: 1.0 / lp.inertia_kg_m2,
-        kernel.P_INV_T_ATR: 1.0 / lp.atr_time_constant_s,
-        kernel.P_STRIP_WEIGHT: 0.5 * g * rho * lp.span_m * width * lp.arm_length_m,
-        kernel.P_LOOPER_WEIGHT: g * lp.mass_kg * lp.cog_distance_m,
+        slots.P_ARM: lp.arm_length_m,
+        slots.P_LIFT0: lp.roll_radius_m - lp.pivot_depth_m,
+        slots.P_UP_DIST: lp.upstream_distance_m,
+        slots.P_DOWN_DIST: lp.downstream_distance_m,
+        slots.P_E_OVER_SPAN: p.strip.youngs_modulus_pa / lp.span_m,
+        slots.P_INV_INERTIA: 1.0 / lp.inertia_kg_m2,
+        slots.P_INV_T_ATR: 1.0 / lp.atr_time_constant_s,
+        slots.P_STRIP_WEIGHT: 0.5 * g * rho * lp.span_m * width * lp.arm_length_m,
+        slots.P_LOOPER_WEIGHT: g * lp.mass_kg * lp.cog_distance_m,
     }
     for row, values in looper_rows.items():
         plant[row, :m] = values
-    plant[kernel.P_BOUNDARY_TENSION, :2] = p.entry_tension_pa, p.exit_tension_pa
+    plant[slots.P_BOUNDARY_TENSION, :2] = p.entry_tension_pa, p.exit_tension_pa
     return plant
 
 
 class Bank:
     """The looper controllers of one mill: named views of its controller table.
 
-    ``table`` is (``kernel.BANK_SLOTS``, n_stands), the kernel's slots by looper (``speed_ff`` by stand,
-    ``cascade`` in column 0); every attribute below except the units is a numpy view into it, so
-    writing ``bank.sigma_bias[j] = ...`` changes what the kernel reads. Flags (``sliding``,
-    ``angle_lost``, ``cascade``) are stored as 0.0 / 1.0. ``state_scale`` and ``input_scale`` are the
-    paper's units the kernel works in (read-only).
+    ``table`` is (``slots.BANK_SLOTS``, n_stands), the kernel's slots by looper (``speed_ff`` by stand,
+    ``cascade`` in column 0); every attribute below is a numpy view into it, so writing
+    ``bank.sigma_bias[j] = ...`` changes what the kernel reads. Flags (``sliding``, ``angle_lost``,
+    ``cascade``) are stored as 0.0 / 1.0.
     """
-
-    state_scale = PAPER_STATE_SI_PER_UNIT.copy()
-    state_scale.flags.writeable = False
-    input_scale = PAPER_INPUT_SI_PER_UNIT.copy()
-    input_scale.flags.writeable = False
 
     def __init__(self, table: np.ndarray):
         m = table.shape[1] - 1
         self.table = table
 
-        def matrices(slot, shape):
-            view = table[slot : slot + math.prod(shape), :m].T.reshape((m, *shape))
+        def matrices(slot: str, shape: tuple[int, int]) -> np.ndarray:
+            span = slots.BANK.span(slot)
+            view = table[span.start : span.stop, :m].T.reshape((m, *shape))
             assert np.shares_memory(view, table)  # splitting an axis never copies
             return view
 
-        self.gain, self.g_proj = matrices(kernel.B_GAIN, (2, 7)), matrices(kernel.B_G_PROJ, (2, 7))
-        self.ga, self.gb = matrices(kernel.B_GA, (2, 7)), matrices(kernel.B_GB, (2, 2))  # from set_controller
-        self.sliding, self.rho, self.epsilon = (
-            table[s, :m] for s in (kernel.B_SLIDING, kernel.B_RHO, kernel.B_EPSILON)
-        )
-        self.theta_ref, self.sigma_ref = table[kernel.B_THETA_REF, :m], table[kernel.B_SIGMA_REF, :m]
-        self.torque_ff, self.speed_ff = table[kernel.B_TORQUE_FF, :m], table[kernel.B_SPEED_FF, :]
-        self.speed_corr_limit = table[kernel.B_SPEED_CORR_LIMIT, :m]
-        self.torque_min, self.torque_max = table[kernel.B_TORQUE_MIN, :m], table[kernel.B_TORQUE_MAX, :m]
-        self.angle_lost, self.sigma_bias = table[kernel.B_ANGLE_LOST, :m], table[kernel.B_SIGMA_BIAS, :m]
-        self.cascade = table[kernel.B_CASCADE, 0:1]
+        def row(slot: str, columns: int = m) -> np.ndarray:
+            return table[slots.BANK.span(slot).start, :columns]
+
+        self.gain, self.g_proj = matrices("gain", (2, 7)), matrices("g_proj", (2, 7))
+        self.ga, self.gb = matrices("ga", (2, 7)), matrices("gb", (2, 2))  # from set_controller
+        self.sliding, self.rho, self.epsilon = row("sliding"), row("rho"), row("epsilon")
+        self.theta_ref, self.sigma_ref = row("theta_ref"), row("sigma_ref")
+        self.torque_ff, self.speed_ff = row("torque_ff"), row("speed_ff", m + 1)
+        self.speed_corr_limit = row("speed_corr_limit")
+        self.torque_min, self.torque_max = row("torque_min"), row("torque_max")
+        self.angle_lost, self.sigma_bias = row("angle_lost"), row("sigma_bias")
+        self.cascade = row("cascade", 1)
 
     def set_controller(self, j: int, controller: LooperController) -> None:
         self.gain[j], self.sliding[j], self.rho[j], self.epsilon[j] = (
@@ -102,7 +96,7 @@ class Bank:
 
 def pack_bank(p: MillParams, op: OperatingPoint, controllers: list[LooperController], cascade: bool) -> Bank:
     """A fresh controller table for a mill at its operating point, no faults, no limits."""
-    bank = Bank(np.zeros((kernel.BANK_SLOTS, p.n_stands)))
+    bank = Bank(np.zeros((slots.BANK_SLOTS, p.n_stands)))
     for j, controller in enumerate(controllers):
         bank.set_controller(j, controller)
     bank.theta_ref[:], bank.sigma_ref[:] = p.loopers.theta_ref_rad, p.loopers.sigma_ref_pa
@@ -142,8 +136,8 @@ class EngineArrays:
         n_chunks = -(-n_members // self.width)
         n_states = 5 * n_stands - 4
         self.x = np.zeros((n_chunks, n_states, self.width))
-        self.cs = np.zeros((n_chunks, kernel.CS_SIZE * kernel.ROW))
-        self.bank = np.zeros((n_chunks, kernel.BANK_SLOTS * kernel.ROW))
+        self.cs = np.zeros((n_chunks, slots.CS_SIZE * slots.ROW))
+        self.bank = np.zeros((n_chunks, slots.BANK_SLOTS * slots.ROW))
         self._records, self._unshared = None, 0
 
     def records(self, k: int, n_periods: int, record_every: int) -> np.ndarray:
@@ -276,7 +270,7 @@ class Simulation:
 
     @property
     def cs(self) -> np.ndarray:
-        """The controller state (n_loopers, kernel.CS_SIZE), a view like ``x``."""
+        """The controller state (n_loopers, slots.CS_SIZE), a view like ``x``."""
         return self._views[1]
 
     @cs.setter
@@ -343,12 +337,12 @@ class Simulation:
         """Bumpless switch: the new controller's integrators start where its output equals the old output."""
         j = self.looper_index(number)
         xj = kernel.looper_state(self.x, self.cs, self.bank, j)
-        u_last = self.cs[j, kernel.CS_ULAST : kernel.CS_ULAST + 2]
+        u_last = self.cs[j, slots.CS_ULAST : slots.CS_ULAST + 2]
         K = controller.K
         rest = u_last - K[:, [1, 2, 4, 5, 6]] @ xj[[1, 2, 4, 5, 6]]
         qp = np.linalg.lstsq(K[:, [0, 3]], rest, rcond=None)[0]
-        self.cs[j, kernel.CS_Q], self.cs[j, kernel.CS_P] = qp
-        self.cs[j, kernel.CS_STARTED] = 0.0  # the sliding surface restarts at s = 0
+        self.cs[j, slots.CS_Q], self.cs[j, slots.CS_P] = qp
+        self.cs[j, slots.CS_STARTED] = 0.0  # the sliding surface restarts at s = 0
         self.bank.set_controller(j, controller)
         self.controllers[j] = controller
 

@@ -9,7 +9,7 @@ from millsim.physics.trim import isolated_looper, trim_mill
 from millsim.runner import design_loopers
 from millsim.scenario import ControllerSet
 from millsim.schedule import load_schedule, to_params
-from millsim.sim import kernel
+from millsim.sim import kernel, slots
 from millsim.sim.engine import Simulation, pack_plant
 from millsim.units import CM_S, DEG, KNM, MPA
 from tests.conftest import SCHEDULES
@@ -52,29 +52,6 @@ def test_fast_rhs_of_the_isolated_looper(paper_params):
     for b in range(5):
         ref = rhs(0.0, x[:, b], u[:, b], d[:, b], p)
         np.testing.assert_allclose(fast[:, b], ref, rtol=1e-9, atol=1e-9 * np.max(np.abs(ref)))
-
-
-def test_sincos_is_accurate_to_a_few_ulp():
-    x = np.concatenate((np.linspace(-20.0, 20.0, 4001), [0.0, 1e-300, -np.pi / 4, np.pi / 2, 3 * np.pi]))
-    s, c = np.array([kernel._sincos(v) for v in x]).T
-    tolerance = 4e-16 * np.maximum(1.0, np.abs(x))  # the reduction's error grows with |x|
-    assert np.all(np.abs(s - np.sin(x)) <= tolerance) and np.all(np.abs(c - np.cos(x)) <= tolerance)
-    assert np.isnan(kernel._sincos(np.nan)[1]) and np.isnan(kernel._sincos(np.inf)[0])
-
-
-def test_neutral_angle_cosine_is_exact_inside_pi_over_4_and_nan_beyond():
-    x = np.linspace(-np.pi / 4, np.pi / 4, 20001)
-    c = np.array([kernel._cos_neutral(v) for v in x])
-    assert np.all(np.abs(c - np.cos(x)) <= np.spacing(np.cos(x)))  # within 1 ulp
-    assert all(np.isnan(kernel._cos_neutral(v)) for v in (0.79, -0.79, 3.0, np.nan))
-
-
-def test_rotated_sine_and_cosine_are_exact_for_a_looper_step_and_nan_beyond():
-    theta = np.linspace(-1.5, 1.5, 301)[:, None]
-    delta = np.concatenate((np.linspace(-kernel._DELTA_MAX, kernel._DELTA_MAX, 201), [1e-9, -1e-12]))[None, :]
-    s, c = np.vectorize(lambda t, dt: kernel._rotate(np.sin(t), np.cos(t), dt))(theta, delta)
-    assert np.max(np.abs(s - np.sin(theta + delta))) <= 4e-16 and np.max(np.abs(c - np.cos(theta + delta))) <= 4e-16
-    assert all(np.isnan(kernel._rotate(0.5, 0.8, v)).all() for v in (0.13, -0.2, np.nan))
 
 
 class NumpyControllers:
@@ -158,6 +135,6 @@ def test_controllers_match_a_plain_numpy_implementation(medium_params):
 def test_looper_state_is_the_controllers_view(medium_params):
     sim = Simulation(medium_params, design_loopers(medium_params, ControllerSet(label="h", default="hinf")))
     sim.x[2] += 2 * DEG
-    sim.cs[2, kernel.CS_Q] = 0.3
+    sim.cs[2, slots.CS_Q] = 0.3
     xj = kernel.looper_state(sim.x, sim.cs, sim.bank, 2)
     assert xj[0] == 0.3 and xj[1] == pytest.approx((sim.x[2] - sim.bank.theta_ref[2]) / DEG)
