@@ -9,7 +9,8 @@ Measures, in one run of this script:
 * ``rtf_batch``: the aggregate real-time factor (member-seconds per wall second) of
   ``BatchSimulation`` with N = 1, 10, 100 members (seeds 1..N, so different disturbances), over a
   shorter horizon (``--batch-seconds``), recording every period and dropping each advance's Blocks
-  before the next, as a consumer that reduces them does (so the engine records into the same buffer);
+  before the next and giving their buffer back (``release_records``), as a consumer that reduces them
+  does (so the engine records into the same buffer);
 * ``rtf_batch_100_record_every_10`` and ``..._1000``: the batch of 100 again, recording one period in
   ten (as 19 of the 22 nightly scenarios do) and in a thousand, so that the cost of the records
   (memory-bound at N = 100) shows beside the engine's own;
@@ -145,8 +146,9 @@ def batch_inputs(scenario, p, n_members: int, seconds: float) -> tuple[list, lis
 
 def time_batch(scenario, p, controllers, tables, blocks, record_every: int | None = None, keep: bool = False) -> Clocks:
     """Times of ``BatchSimulation.advance_with`` through ``blocks``; ``record_every`` overrides the scenario's.
-    The returned Blocks are dropped at once, as by a consumer that reduces each advance before the next
-    (so the engine writes the same record buffer again), or with ``keep`` all kept to the end."""
+    The returned Blocks are dropped at once and their buffer given back, as by a consumer that reduces each
+    advance before the next (so the engine writes the same record buffer again), or with ``keep`` all kept
+    to the end."""
     batch = BatchSimulation(
         [BatchMember(p, controllers, t, scenario.speed_cascade) for t in tables],
         period_s=scenario.control_period_s,
@@ -160,6 +162,8 @@ def time_batch(scenario, p, controllers, tables, blocks, record_every: int | Non
         if keep:
             kept.append(out)
         del out
+        if not keep:
+            batch.release_records()  # nothing of the Blocks is in use: the next advance may write their memory
     assert batch.running.all(), "the benchmark batch must not diverge"
     return clocks
 

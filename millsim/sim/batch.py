@@ -100,11 +100,17 @@ class BatchSimulation:
                 dist[:, :, b] = block
         return self.advance_with(dist)
 
+    def release_records(self) -> None:
+        """Say that nothing of the last advance's Blocks is in use any more, so the next advance may record into
+        the same memory (``EngineArrays.release_records``): what a consumer that reduces each block does."""
+        self.arrays.release_records()
+
     def advance_with(self, dist: np.ndarray) -> list[Block]:
         """Advance every running member through ``dist`` (n_periods, n_disturbances, n_members), SI.
 
-        The blocks' state and controller records are views of one buffer shared by the members; their
-        references (``theta_ref`` ...) are read-only rows of one copy of the values during the block.
+        The blocks' state and controller records are views of one buffer shared by the members (fresh memory
+        unless the last one was given back, ``release_records``); their references (``theta_ref`` ...) are
+        read-only rows of one copy of the values during the block.
         """
         n_periods = dist.shape[0]
         if dist.shape[1:] != (self.layout.n_disturbances, self.n_members):

@@ -138,29 +138,38 @@ class EngineArrays:
         self.x = np.zeros((n_chunks, n_states, self.width))
         self.cs = np.zeros((n_chunks, slots.CS_SIZE * slots.ROW))
         self.bank = np.zeros((n_chunks, slots.BANK_SLOTS * slots.ROW))
-        self._records, self._unshared = None, 0
+        self._lent: np.ndarray | None = None  # the last record buffer handed out
+        self._released: np.ndarray | None = None  # ... once its consumer gave it back
+        self._probe = np.empty(0)  # held like _lent, so that how the interpreter counts references cancels out
 
     def records(self, k: int, n_periods: int, record_every: int) -> np.ndarray:
         """A buffer for the records of the periods of [k, k + n_periods) that are recorded, in the kernel's
         layout: (n_chunks, n_rec, record_size * width).
 
-        The previous buffer is handed out again if it has the same shape and nothing holds it any more (no
-        Block of it, nor any view of one, is alive): a consumer that reduces each block before the next
-        advance then writes into memory already mapped, instead of having the OS zero fresh pages, which
-        costs about as much as writing the records (64 MB a block for 100 members). A buffer that anything
-        still references is never written again.
+        Fresh memory, unless the consumer gave the last buffer back (``release_records``) and it has the
+        same shape: a consumer that reduces each block before the next advance then has the records written
+        into memory already mapped, instead of pages the OS must zero first, which costs about as much as
+        writing them (64 MB a block for 100 members). A buffer that was not given back is never written again.
         """
         n_rec = recorded_periods(k, n_periods, record_every).size
         shape = (self.x.shape[0], n_rec, kernel.record_size(self.n_stands) * self.width)
-        if self._records is None or self._records.shape != shape or self._holders() != self._unshared:
-            self._records = np.empty(shape)
-            self._unshared = self._holders()
-        return self._records
+        released, self._released = self._released, None
+        self._lent = released if released is not None and released.shape == shape else np.empty(shape)
+        return self._lent
 
-    def _holders(self) -> int:
-        """References to the record buffer, ours included. Compared with the count of a fresh buffer taken
-        the same way, so that how the interpreter counts (it may borrow references) cancels out."""
-        return sys.getrefcount(self._records)
+    def release_records(self) -> None:
+        """Give the last record buffer back: nothing refers to it any more, so the next advance may write it.
+
+        The consumer promises that no Block of it, view, pointer or buffer export is in use. Python
+        references are counted, and a release while a Block or a view of one is alive is refused; a raw
+        pointer (ctypes, the buffer protocol) cannot be counted and is the consumer's to drop first.
+        """
+        if self._lent is None:
+            return
+        holders = sys.getrefcount(self._lent) - sys.getrefcount(self._probe)
+        if holders > 0:
+            raise MillsimError(f"release_records: {holders} references to the last records are alive (Blocks, views)")
+        self._released, self._lent = self._lent, None
 
     def member(self, b: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         c, lane = divmod(b, self.width)
@@ -219,7 +228,8 @@ class Simulation:
     """A mill under its looper controllers, advanced in blocks of control periods from the trim.
 
     ``x``, ``cs`` and ``bank`` are views of the kernel's arrays (assigning ``x`` or ``cs`` copies into
-    them); a Block's records are views of its advance's buffer (``EngineArrays.records``).
+    them); a Block's records are views of its advance's buffer (``EngineArrays.records``), fresh memory each
+    advance unless the consumer gives the last one back (``release_records``).
     """
 
     def __init__(
@@ -310,6 +320,13 @@ class Simulation:
         self.k += int(done[0])
         self.status = int(status[0])
         return block
+
+    def release_records(self) -> None:
+        """Say that nothing of the last advance's Blocks is in use any more (``EngineArrays.release_records``),
+        so the next advance may record into the same memory instead of fresh pages."""
+        if self.batch is not None:
+            raise MillsimError("release_records: this simulation is a member of a batch; release the batch's")
+        self._arrays.release_records()
 
     # --- events -------------------------------------------------------------------------------------
 

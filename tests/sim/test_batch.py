@@ -1,5 +1,7 @@
 """The batch mode: members advanced together give the trajectories they would have alone."""
 
+import ctypes
+
 import numpy as np
 import pytest
 
@@ -95,26 +97,75 @@ def test_members_of_several_chunks_and_a_spare_lane_match_their_runs_alone(plant
         _assert_same_block(blocks[b], _alone(member, 1).advance(member.disturbances.block(0, 1200)))
 
 
-def test_records_are_written_again_only_once_nothing_holds_them(plantwide):
+def _address(block) -> int:
+    """Where the record buffer behind a Block starts."""
+    return block.x.base.__array_interface__["data"][0]
+
+
+def _exported_without_a_reference(array: np.ndarray) -> memoryview:
+    """A buffer-protocol export of ``array``'s memory that holds no Python reference to it, as C code that
+    keeps a pointer does."""
+    from_memory = ctypes.pythonapi.PyMemoryView_FromMemory
+    from_memory.restype, from_memory.argtypes = ctypes.py_object, (ctypes.c_void_p, ctypes.c_ssize_t, ctypes.c_int)
+    return from_memory(array.ctypes.data, array.nbytes, 0x100)  # PyBUF_READ
+
+
+def test_records_not_given_back_are_never_written_again(plantwide):
+    scenario, p, designs = plantwide
+    batch = BatchSimulation(_members(scenario, p, designs)[:3])
+    first = batch.advance(200)
+    pointer = first[0].x.ctypes.data  # a ctypes pointer: no reference
+    export = _exported_without_a_reference(first[1].u)  # a buffer export: no reference either
+    address = _address(first[0])
+    del first  # nothing Python can count holds the records now, but the pointer and the export are in use
+    second = batch.advance(200)
+    # fresh memory: what the pointer and the export see is not written (nor read here: it is theirs to keep alive)
+    assert _address(second[0]) != address and pointer != second[0].x.ctypes.data
+    del export
+
+
+def test_records_given_back_are_written_again(plantwide):
     scenario, p, designs = plantwide
     members = _members(scenario, p, designs)[:3]
     batch = BatchSimulation(members)
-    first = batch.advance(200)  # kept whole
-    first_x = [blk.x.copy() for blk in first]
+    first = batch.advance(200)
+    address = _address(first[0])
+    del first
+    batch.release_records()
     second = batch.advance(200)
-    assert not np.shares_memory(first[0].x, second[0].x)
-    column = second[1].u[:, 2]  # of the second block only a view of one input is kept
-    column_then = column.copy()
-    del second
-    third = batch.advance(200)
-    address = third[0].x.__array_interface__["data"][0]
-    del third  # nothing holds the third buffer now
-    fourth = batch.advance(200)
-    assert fourth[0].x.__array_interface__["data"][0] == address  # written again, not freshly mapped
-    assert np.array_equal(column, column_then) and all(np.array_equal(b.x, x) for b, x in zip(first, first_x))
+    assert _address(second[0]) == address  # written again, not freshly mapped
     alone = _alone(members[0], 1)
-    alone.advance(members[0].disturbances.block(0, 600))
-    _assert_same_block(fourth[0], alone.advance(members[0].disturbances.block(600, 800)))
+    alone.advance(members[0].disturbances.block(0, 200))
+    _assert_same_block(second[0], alone.advance(members[0].disturbances.block(200, 400)))
+
+
+def test_a_release_while_blocks_or_views_are_alive_is_refused(plantwide):
+    scenario, p, designs = plantwide
+    batch = BatchSimulation(_members(scenario, p, designs)[:3])
+    first = batch.advance(200)
+    with pytest.raises(MillsimError, match=r"release_records: \d+ references to the last records are alive"):
+        batch.release_records()
+    column = first[1].u[:, 2]  # of the Blocks only a view of one input is kept
+    column_then = column.copy()
+    del first
+    with pytest.raises(MillsimError, match="release_records"):
+        batch.release_records()
+    second = batch.advance(200)
+    assert np.array_equal(column, column_then) and not np.shares_memory(column, second[1].u)
+    del column, second
+    batch.release_records()  # nothing alive now
+
+
+def test_a_run_alone_gives_its_records_back_too(plantwide):
+    scenario, p, designs = plantwide
+    member = _members(scenario, p, designs)[0]
+    sim = _alone(member, 1)
+    address = _address(sim.advance(member.disturbances.block(0, 100)))
+    sim.release_records()
+    assert _address(sim.advance(member.disturbances.block(100, 200))) == address
+    batch = BatchSimulation([member])
+    with pytest.raises(MillsimError, match="member of a batch"):
+        batch.members[0].release_records()
 
 
 def test_a_diverging_member_stops_alone(plantwide):
