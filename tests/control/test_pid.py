@@ -1,7 +1,7 @@
 """The section-4.1 PID baselines: structure, tuning procedure and margins on the eq (21) model.
 
-Every check that repeats what :mod:`millsim.control.pid` computes does so by another route: the
-step responses by a plain zero-order-hold recursion with ``scipy.linalg.expm``, the sensitivity
+Every check that repeats what :mod:`millsim.control.pid` (with :mod:`millsim.control.lti`) computes does
+so by another route: the step responses by a plain zero-order-hold recursion with ``scipy.linalg.expm``, the sensitivity
 peaks by a dense sweep of the loop transfer ``-K_i (jwI - A - B_j K_j)^-1 B_i``.
 """
 
@@ -9,14 +9,8 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from millsim.control.pid import (
-    PID_SCHEMES,
-    PidTuning,
-    pid_gain_matrix,
-    pid_itae,
-    pid_start_gains,
-    tune_pid,
-)
+from millsim.control.pid import PID_SCHEMES, PidTuning, pid_itae, tune_pid
+from millsim.control.pid_schemes import pid_gain_matrix, pid_start_gains
 from millsim.errors import SynthesisError
 
 Q, TH, OM, P, SG, TU, VR = range(7)
