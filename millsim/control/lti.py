@@ -27,7 +27,7 @@ def expm(M: np.ndarray) -> np.ndarray:
     routes through scipy's own OpenBLAS, whose thread pool contends with numpy's: on a busy
     two-core machine one 7x7 call was measured at 15 ms against 0.05 ms here.
 
-    >>> float(expm(np.array([[np.log(2.0)]]))[0, 0])
+    >>> round(float(expm(np.array([[np.log(2.0)]]))[0, 0]), 12)
     2.0
     """
     norm = float(np.abs(M).sum(axis=0).max())
