@@ -18,8 +18,8 @@ Measures, in one run of this script:
   records into freshly mapped memory (what a consumer that keeps whole traces pays);
 * ``speedup_vs_solve_ivp``: ``rtf_single`` over the real-time factor of
   ``millsim.sim.reference.integrate_reference`` (DOP853, rtol 1e-10, on ``millsim.physics.mill.rhs``,
-  the engine's own controllers), timed over ``--peer-seconds`` of the disturbed run (from t = 1 s) and
-  scaled.
+  the numpy reference of the engine's controllers), timed over ``--peer-seconds`` of the disturbed run
+  (from t = 1 s) and scaled.
 
 Only the engine is timed: disturbance tables are sampled beforehand (their cost is printed apart) and
 the kernel is compiled (or loaded from numba's cache) before the clocks start. The process is pinned
@@ -53,7 +53,7 @@ from millsim.schedule import load_schedule  # noqa: E402
 from millsim.signals import DisturbanceTable  # noqa: E402
 from millsim.sim.batch import BatchMember, BatchSimulation  # noqa: E402
 from millsim.sim.engine import Simulation  # noqa: E402
-from millsim.sim.reference import integrate_reference  # noqa: E402
+from millsim.sim.reference import integrate_reference, reference_controller  # noqa: E402
 
 SCENARIO = ROOT / "schedules" / "scenarios" / "plantwide-paper.yaml"
 SINGLE_SECONDS = 60.0
@@ -169,14 +169,16 @@ def time_batch(scenario, p, controllers, tables, blocks, record_every: int | Non
 
 
 def time_solve_ivp(scenario, p, controllers, dist, seconds: float) -> Clocks:
-    """Times of integrate_reference over ``seconds`` from t = 1 s (the engine brings it there)."""
+    """Times of integrate_reference over ``seconds`` from t = 1 s; the peer runs its own first second, untimed
+    (its numpy controllers start from a fresh state, not from the kernel's)."""
     start_k = int(round(1.0 / scenario.control_period_s))
     n = int(round(seconds / scenario.control_period_s))
     sim = make_sim(scenario, p, controllers)
-    sim.advance(dist[:start_k])
+    controller = reference_controller(sim)
+    integrate_reference(sim, dist[:start_k], controller=controller)
     clocks = Clocks()
     with clocks:
-        integrate_reference(sim, dist[start_k : start_k + n])
+        integrate_reference(sim, dist[start_k : start_k + n], controller=controller)
     return clocks
 
 

@@ -88,3 +88,19 @@ def test_segment_is_the_papers_single_looper(paper_params):
     seg = isolated_looper(paper_params, 4)
     assert seg.n_stands == 2 and seg.looper_numbers == (4,)
     assert seg.entry_tension_pa == seg.exit_tension_pa == 8e6  # the neighbours' references, held
+
+
+def test_the_reference_peer_starts_its_controllers_fresh_or_goes_on_with_its_own():
+    from millsim.errors import MillsimError
+    from millsim.sim.reference import reference_controller
+
+    make, dist = _closed_loop("paper-fig5.yaml", "ismc-hinf", 0.2)
+    ran = make()
+    ran.advance(dist[:10])
+    with pytest.raises(MillsimError, match="reference_controller: the simulation's controllers have run"):
+        integrate_reference(ran, dist[10:20])
+    whole, halves = make(), make()
+    controller = reference_controller(halves)
+    first = integrate_reference(halves, dist[:100], controller=controller)
+    second = integrate_reference(halves, dist[100:], controller=controller)
+    np.testing.assert_allclose(np.concatenate((first, second)), integrate_reference(whole, dist), rtol=1e-9)

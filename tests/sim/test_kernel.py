@@ -1,9 +1,10 @@
-"""The compiled kernel against readable references: the numpy plant rhs, numpy's sin/cos, and a plain
-numpy implementation of the sampled controllers (eqs 24-26), one mill or many side by side."""
+"""The compiled kernel against its readable references: the numpy plant rhs and the numpy controllers
+(millsim.control.mill_controller, eqs 24-26), one mill or many side by side."""
 
 import numpy as np
 import pytest
 
+from millsim.control.mill_controller import MillController
 from millsim.physics.mill import layout_of, rhs
 from millsim.physics.trim import isolated_looper, trim_mill
 from millsim.runner import design_loopers
@@ -11,7 +12,7 @@ from millsim.scenario import ControllerSet
 from millsim.schedule import load_schedule, to_params
 from millsim.sim import kernel, slots
 from millsim.sim.engine import Simulation, pack_plant
-from millsim.units import CM_S, DEG, KNM, MPA
+from millsim.units import DEG
 from tests.conftest import SCHEDULES
 
 
@@ -54,70 +55,14 @@ def test_fast_rhs_of_the_isolated_looper(paper_params):
         np.testing.assert_allclose(fast[:, b], ref, rtol=1e-9, atol=1e-9 * np.max(np.abs(ref)))
 
 
-class NumpyControllers:
-    """The sampled looper controllers written plainly: u = u0 + u1, u0 = K x (eq 24), the ISMC term of
-    eqs (25)-(26) with the full 7-state integral, clamps and the speed cascade."""
-
-    def __init__(self, bank, controllers):
-        self.b, self.m = bank, len(controllers)
-        m = self.m
-        self.a_nom, self.b_nom = [c.A for c in controllers], [c.B for c in controllers]
-        self.q, self.p, self.theta_est = np.zeros(m), np.zeros(m), np.zeros(m)
-        self.r, self.x_prev = np.zeros((m, 7)), np.zeros((m, 7))
-        self.u_nom, self.started = np.zeros((m, 2)), np.zeros(m, dtype=bool)
-
-    def step(self, x, period):
-        b, m = self.b, self.m
-        u, u0, u1, s = np.empty(2 * m + 1), np.zeros((m, 2)), np.zeros((m, 2)), np.zeros((m, 2))
-        rel = 0.0
-        for j in range(m - 1, -1, -1):
-            if not b.angle_lost[j]:
-                self.theta_est[j] = x[j]
-            xj = np.array(
-                [
-                    self.q[j],
-                    (self.theta_est[j] - b.theta_ref[j]) / DEG,
-                    x[m + j] / DEG,
-                    self.p[j],
-                    (x[2 * m + j] + b.sigma_bias[j] - b.sigma_ref[j]) / MPA,
-                    (x[3 * m + j] - b.torque_ff[j]) / KNM,
-                    (x[4 * m + j] - b.speed_ff[j]) / CM_S,
-                ]
-            )
-            u0[j] = b.gain[j] @ xj
-            if b.sliding[j]:
-                if not self.started[j]:
-                    self.r[j], self.started[j] = xj, True
-                else:
-                    self.r[j] += period * (
-                        self.a_nom[j] @ (0.5 * (self.x_prev[j] + xj)) + self.b_nom[j] @ self.u_nom[j]
-                    )
-                s[j] = b.g_proj[j] @ (xj - self.r[j])
-                u1[j] = -b.rho[j] * s[j] / (np.linalg.norm(s[j]) + b.epsilon[j])
-            else:
-                self.started[j] = False
-            torque = np.clip(b.torque_ff[j] + (u0[j, 0] + u1[j, 0]) * KNM, b.torque_min[j], b.torque_max[j])
-            corr = np.clip((u0[j, 1] + u1[j, 1]) * CM_S, -b.speed_corr_limit[j], b.speed_corr_limit[j])
-            applied = corr / b.speed_ff[j] + (rel if b.cascade[0] else 0.0)
-            rel = applied if b.cascade[0] else 0.0
-            u[j], u[m + j] = torque, b.speed_ff[j] * (1.0 + applied)
-            self.u_nom[j] = [(torque - b.torque_ff[j]) / KNM - u1[j, 0], b.speed_ff[j] * applied / CM_S - u1[j, 1]]
-            self.x_prev[j] = xj
-            self.q[j] += period * xj[1]
-            self.p[j] += period * xj[4]
-            self.theta_est[j] += period * x[m + j]
-        u[2 * m] = b.speed_ff[m]
-        return u, u0, u1, s
-
-
-def test_controllers_match_a_plain_numpy_implementation(medium_params):
+def test_controllers_match_their_numpy_reference(medium_params):
     p = medium_params
     mixed = ControllerSet(label="mixed", default="ismc-hinf", loopers={2: "hinf", 4: "pid"})
     sim = Simulation(p, design_loopers(p, mixed), cascade=True)
     m = p.n_loopers
     sim.bank.torque_max[1] = sim.bank.torque_ff[1] + 50.0  # a clamp that bites
     sim.limit_speed_correction(p.looper_numbers[3], 0.002)
-    reference = NumpyControllers(sim.bank, sim.controllers)
+    reference = MillController(sim.controllers, sim.bank)
     rng = np.random.default_rng(11)
     x = sim.op.x.copy()
     u, u0, u1, s = np.empty(2 * m + 1), np.empty((m, 2)), np.empty((m, 2)), np.empty((m, 2))
@@ -127,7 +72,7 @@ def test_controllers_match_a_plain_numpy_implementation(medium_params):
         x = x + sim.op.x * 2e-4 * rng.standard_normal(x.size)
         kernel.control_step(x, sim.cs, sim.bank, 1e-3, u, u0, u1, s)
         expected = reference.step(x, 1e-3)
-        for got, want in zip((u, u0, u1, s), expected):
+        for got, want in zip((u, u0, u1, s), (expected.u, expected.u0, expected.u1, expected.s)):
             np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9 * max(1.0, np.max(np.abs(want))))
     assert np.max(np.abs(s)) > 0.01  # the sliding surfaces moved off zero: the comparison is not trivial
 
