@@ -6,23 +6,26 @@ ATR and ASR references in kN*m and cm/s. The PID baselines and H-infinity are th
 ``u0 = K x``; ``ismc-hinf`` adds the integral sliding-mode term ``u1`` of eqs (25)-(26). The units are
 the paper's because K, rho and epsilon were designed in them (paper-notes).
 
-Designs are pure functions of the linear model and the options, so they are cached by content hash,
-in memory and on disk (``MILLSIM_CACHE_DIR``, default ``~/.cache/millsim``).
+A controller name maps to its designer in ``DESIGNERS`` (like ``solve_ivp``'s methods): a function of
+the 7-state looper model and the options that returns a ``LooperController``; a new family is one entry
+there. Designs are pure functions of the linear model, the options and the code, so they are cached by
+content hash, in memory and on disk (``MILLSIM_CACHE_DIR``, default ``~/.cache/millsim``).
 """
 
 import hashlib
 import json
 import os
-from dataclasses import asdict, dataclass, field
+from collections.abc import Callable, Mapping
+from dataclasses import asdict, dataclass, field, replace
+from importlib import metadata
 from pathlib import Path
+from types import MappingProxyType
 
 import numpy as np
 
 from millsim.control.pid import PID_SCHEMES, tune_pid
 from millsim.errors import SynthesisError
 from millsim.physics.linearize import LinearModel
-
-CONTROLLERS = PID_SCHEMES + ("hinf", "ismc-hinf")
 
 # the weights under eq (24); H has 9 rows (the paper prints 8, see paper-notes)
 PAPER_C = np.vstack([np.diag([0.1, 0.2, 0.1, 0.1, 0.2, 5.0, 5.0]), np.zeros((2, 7))])
@@ -75,8 +78,62 @@ class LooperController:
         }
 
 
+Designer = Callable[[LinearModel, ControllerOptions], LooperController]
+
+
+def _pid(scheme: str) -> Designer:
+    """A section-4.1 PID scheme tuned on the model (``millsim.control.pid``)."""
+
+    def design(model: LinearModel, options: ControllerOptions) -> LooperController:
+        tuning = tune_pid(model.A, model.B, scheme)
+        details = {"gains": tuning.gains, "itae": tuning.itae, "robustness": tuning.robustness}
+        return LooperController(
+            scheme, tuning.K, False, options.rho, options.epsilon, model.A, model.B, details=details
+        )
+
+    return design
+
+
+def _hinf(model: LinearModel, options: ControllerOptions) -> LooperController:
+    """H-infinity state feedback by the LMI of Lemma 1 with the weights of the options (``millsim.control.hinf``)."""
+    from millsim.control.hinf import synthesize_hinf  # cvxpy takes seconds to import; only a cold design needs it
+
+    C, H = np.array(options.C), np.array(options.H)
+    result = synthesize_hinf(model.A, model.B, model.D, C, H, gamma_tolerance=options.gamma_tolerance)
+    return LooperController(
+        "hinf",
+        result.K,
+        False,
+        options.rho,
+        options.epsilon,
+        model.A,
+        model.B,
+        gamma=result.gamma,
+        gamma_opt=result.gamma_opt,
+    )
+
+
+def _with_sliding(nominal: Designer) -> Designer:
+    """``nominal``'s design with the integral sliding-mode term of eqs (25)-(26) added (``u = u0 + u1``)."""
+
+    def design(model: LinearModel, options: ControllerOptions) -> LooperController:
+        return replace(nominal(model, options), sliding=True)
+
+    return design
+
+
+DESIGNERS: Mapping[str, Designer] = MappingProxyType(
+    {
+        **{scheme: _pid(scheme) for scheme in PID_SCHEMES},
+        "hinf": _hinf,
+        "ismc-hinf": _with_sliding(_hinf),
+    }
+)
+CONTROLLERS = tuple(DESIGNERS)
+
+
 def check_controller_name(name: str) -> str:
-    if name not in CONTROLLERS:
+    if name not in DESIGNERS:
         raise SynthesisError(f"controller: unknown name '{name}'; expected one of {', '.join(CONTROLLERS)}")
     return name
 
@@ -89,51 +146,33 @@ def design_controller(
     key = _cache_key(name, model, options)
     cached = _MEMORY.get(key) or _load_disk(key)
     if cached is None:
-        cached = _design(name, model, options)
+        cached = replace(DESIGNERS[name](model, options), name=name)
         _store_disk(key, cached)
     _MEMORY[key] = cached
     return cached
 
 
-def _design(name: str, model: LinearModel, options: ControllerOptions) -> LooperController:
-    from millsim.control.hinf import synthesize_hinf  # cvxpy takes seconds to import; only a cold design needs it
-
-    A, B = model.A, model.B
-    if name in PID_SCHEMES:
-        tuning = tune_pid(A, B, name)
-        return LooperController(
-            name,
-            tuning.K,
-            False,
-            options.rho,
-            options.epsilon,
-            A,
-            B,
-            details={"gains": tuning.gains, "itae": tuning.itae, "robustness": tuning.robustness},
-        )
-    result = synthesize_hinf(
-        A, B, model.D, np.array(options.C), np.array(options.H), gamma_tolerance=options.gamma_tolerance
-    )
-    return LooperController(
-        name,
-        result.K,
-        name == "ismc-hinf",
-        options.rho,
-        options.epsilon,
-        A,
-        B,
-        gamma=result.gamma,
-        gamma_opt=result.gamma_opt,
-    )
+# what a design is computed with besides the model and the options
+_DESIGN_PACKAGES = ("numpy", "scipy", "cvxpy", "clarabel")
 
 
 def _design_code_hash() -> str:
-    """Hash of the design code itself, so a changed synthesis never serves a stale cached design."""
-    here = Path(__file__).resolve().parent
+    """Hash of the code designs are made with: every module of this package (a designer may use any of them)
+    and the versions of the numerical packages, so the cache never serves a design the current code would not
+    produce."""
     h = hashlib.sha256()
-    for module in ("base.py", "hinf.py", "norms.py", "pid.py"):
-        h.update((here / module).read_bytes())
+    for module in sorted(Path(__file__).resolve().parent.glob("*.py")):
+        h.update(module.name.encode() + b"\0" + module.read_bytes())
+    for package in _DESIGN_PACKAGES:
+        h.update(f"{package}={_version(package)};".encode())
     return h.hexdigest()
+
+
+def _version(package: str) -> str:
+    try:
+        return metadata.version(package)
+    except metadata.PackageNotFoundError:
+        return "absent"
 
 
 _CODE_HASH = _design_code_hash()
