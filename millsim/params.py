@@ -5,7 +5,7 @@ for F1) to ``exit_thickness_m[i]``. Looper ``j`` sits between stands ``j`` and `
 stands has ``n-1`` loopers. The schedule module builds these from files; nothing here reads files.
 """
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -68,7 +68,6 @@ class MillParams:
     exit_tension_pa: float = 0.0
     first_looper: int = 1  # number of loopers[0] in the full mill, for names in reports
     gravity_m_s2: float = GRAVITY_M_S2
-    extras: dict = field(default_factory=dict, compare=False, hash=False)
 
     @property
     def n_stands(self) -> int:

@@ -17,6 +17,7 @@ from millsim.scenario import CoilChange, ControllerSet, Scenario
 from millsim.schedule import Schedule, to_params
 from millsim.setpoint import apply_setpoint
 from millsim.signals import DisturbanceTable
+from millsim.sim import kernel
 from millsim.sim.engine import STATUS_NAMES, Block, Simulation
 from millsim.sim.result import SimResult
 from millsim.units import CM_S, DEG, KNM, MPA
@@ -104,7 +105,7 @@ def run_scenario(
     events = sorted(scenario.events, key=lambda e: e.time_s)
     blocks, dists, log = [], [], []
     for k_stop, event in _segments(events, n_total, scenario.control_period_s):
-        while sim.k < k_stop and sim.status == 0:
+        while sim.k < k_stop and sim.status == kernel.OK:
             k1 = min(k_stop, sim.k + BLOCK_PERIODS)
             dist = table.block(sim.k, k1)
             block = sim.advance(dist)
@@ -112,7 +113,7 @@ def run_scenario(
             dists.append(dist[block.k - (k1 - dist.shape[0])])
             if progress:
                 progress(sim.k / n_total)
-        if sim.status != 0:
+        if sim.status != kernel.OK:
             break
         if event is not None and event.kind == "coil-change":
             p = build_mill(scenario, coil_schedules[event.schedule])

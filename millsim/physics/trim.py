@@ -89,7 +89,8 @@ def isolated_looper(p: MillParams, number: int) -> MillParams:
     boundary tensions (the neighbours' references) and its master stand, whose speed is the mill's trim.
     """
     if number not in p.looper_numbers:
-        raise ScheduleError(f"looper: {number} is not a looper of this mill (1..{p.n_loopers})")
+        first, last = p.looper_numbers[0], p.looper_numbers[-1]
+        raise ScheduleError(f"looper: {number} is not a looper of this mill ({first}..{last})")
     j = number - p.first_looper
     op = trim_mill(p)
     lp, st = p.loopers, p.stands

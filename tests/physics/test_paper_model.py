@@ -7,6 +7,7 @@ import sys
 import numpy as np
 import pytest
 
+from millsim.errors import ScheduleError
 from millsim.physics.linearize import looper_model, mill_model
 from millsim.physics.mill import layout_of, rhs
 from millsim.physics.trim import isolated_looper, printed_operating_point, trim_mill
@@ -123,3 +124,12 @@ def test_coupling_terms_are_present_in_the_mill_model(paper_params):
     full = mill_model(paper_params, op.x, op.u)
     s3, s2, s4 = (full.states.index(f"sigma_{k}") for k in (3, 2, 4))
     assert full.A[s3, s2] != 0 and full.A[s3, s4] != 0
+
+
+def test_a_looper_outside_the_mill_or_segment_is_refused_with_its_range(paper_params):
+    with pytest.raises(ScheduleError, match=r"^looper: 9 is not a looper of this mill \(1\.\.6\)$"):
+        isolated_looper(paper_params, 9)
+    segment = isolated_looper(paper_params, 4)
+    with pytest.raises(ScheduleError, match=r"^looper: 3 is not a looper of this mill \(4\.\.4\)$"):
+        isolated_looper(segment, 3)
+    assert isolated_looper(segment, 4).looper_numbers == (4,)  # a segment's own looper is its segment again
