@@ -116,6 +116,7 @@ def run_scenario(
         if sim.status != kernel.OK:
             break
         if event is not None and event.kind == "coil-change":
+            assert coil_schedules is not None  # check_events refused a coil change without them
             p = build_mill(scenario, coil_schedules[event.schedule])
             sim, table = _start_coil(scenario, p, controller_set, options, seed, k0=sim.k)
             log.append({"t_s": sim.t_s, **event.model_dump()})
@@ -211,7 +212,8 @@ def compare_controllers(
 
     Peaks of a noisy run depend on the realisation; the mean over the listed seeds is what is compared.
     """
-    report = {"scenario": scenario.name, "results": {}}
+    results_by_set: dict[str, dict] = {}
+    report = {"scenario": scenario.name, "results": results_by_set}
     runs = {}
     for cs in scenario.controller_sets():
         results = [
@@ -219,7 +221,7 @@ def compare_controllers(
             for seed in seeds_of(scenario)
         ]
         runs[cs.label] = results
-        report["results"][cs.label] = _mean_report(results, scenario.window_start_s(), seeds_of(scenario))
+        results_by_set[cs.label] = _mean_report(results, scenario.window_start_s(), seeds_of(scenario))
     if keep_results:
         report["_runs"] = runs
     return report

@@ -69,14 +69,15 @@ def _targets(index: int, dist: Disturbance, p: MillParams) -> list[int]:
                     f"disturbances.{index}.stands: {name} is not a stand of this mill ({', '.join(names)})"
                 )
         return [names.index(n) for n in chosen]
+    assert dist.loopers is not None  # the model requires exactly one of loopers and stands
     numbers = list(p.looper_numbers)
-    chosen = numbers if dist.loopers == "all" else dist.loopers
-    for number in chosen:
+    chosen_numbers = numbers if dist.loopers == "all" else dist.loopers
+    for number in chosen_numbers:
         if number not in numbers:
             raise ScenarioError(
                 f"disturbances.{index}.loopers: {number} is not a looper of this mill ({numbers[0]}..{numbers[-1]})"
             )
-    return [numbers.index(n) for n in chosen]
+    return [numbers.index(n) for n in chosen_numbers]
 
 
 def _column(layout: Layout, channel: str, target: int) -> int:
@@ -104,10 +105,15 @@ def _compile(index, dist, scenario, p, op, layout, seed) -> list[_Channel]:
             _Channel(
                 [_column(layout, dist.channel, target) for target in group],
                 dist.start_s,
-                lambda tau, fn=fn, scale=scale: scale * fn(tau),
+                _scaled(fn, scale),
             )
         )
     return channels
+
+
+def _scaled(signal: Callable[[np.ndarray], np.ndarray], scale: float) -> Callable[[np.ndarray], np.ndarray]:
+    """``signal``, in the channel's unit, as SI values."""
+    return lambda tau: scale * signal(tau)
 
 
 def _signal(dist: Disturbance, target: int, scenario: Scenario, p: MillParams, op: OperatingPoint, rng):

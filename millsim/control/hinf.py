@@ -89,6 +89,16 @@ def closed_loop(A, B, D, C, H, K):
     -------
     ClosedLoop
         ``(A + B K, D, C + H K)``; its H-infinity norm is the index of eq (20).
+
+    Examples
+    --------
+    An integrator ``x' = u + w`` under ``u = -2 x``, weighting the state and the input in ``z``:
+
+    >>> loop = closed_loop([[0.0]], [[1.0]], [[1.0]], [[1.0], [0.0]], [[0.0], [1.0]], [[-2.0]])
+    >>> loop.A.tolist(), loop.C.tolist()
+    ([[-2.0]], [[1.0], [-2.0]])
+    >>> round(hinf_norm(loop.A, loop.B, loop.C), 6)  # sqrt(5) / |j w + 2|, largest at w = 0
+    1.118034
     """
     A, B, D, C, H = _validated_plant(A, B, D, C, H)
     K = np.asarray(K, dtype=float)
