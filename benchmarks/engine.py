@@ -122,12 +122,14 @@ def best(runs: list[Clocks]) -> Clocks:
 
 
 def time_single(scenario, p, controllers, dist) -> Clocks:
-    """Times of one run through ``dist`` in the runner's blocks."""
+    """Times of one run through ``dist`` in the runner's blocks, each Block dropped and its buffer given back
+    (the runner keeps its Blocks, and so records into fresh memory: about 3 % slower on this figure)."""
     sim = make_sim(scenario, p, controllers)
     clocks = Clocks()
     with clocks:
         for k0 in range(0, dist.shape[0], BLOCK_PERIODS):
             sim.advance(dist[k0 : k0 + BLOCK_PERIODS])
+            sim.release_records()
     assert sim.status == 0 and sim.k == dist.shape[0], "the benchmark run must not diverge"
     return clocks
 

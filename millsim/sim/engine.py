@@ -17,6 +17,7 @@ from millsim.errors import MillsimError, ScenarioError, SetpointError
 from millsim.params import MillParams, entry_thickness_per_stand
 from millsim.physics.mill import layout_of
 from millsim.physics.trim import OperatingPoint, trim_mill
+from millsim.setpoint import apply_setpoint
 from millsim.sim import kernel, slots
 
 STATUS_NAMES = {kernel.OK: "ok", kernel.DIVERGED: "diverged", kernel.SLACK: "slack"}
@@ -340,8 +341,6 @@ class Simulation:
 
     def set_setpoint(self, number: int, theta_rad: float | None = None, sigma_pa: float | None = None) -> None:
         """New references for one looper; the feedforward torques and stand speeds follow the new trim."""
-        from millsim.setpoint import apply_setpoint
-
         p = apply_setpoint(self.params, number, theta_rad, sigma_pa)
         op = trim_mill(p)
         self.params, self.op = p, op
