@@ -1,9 +1,9 @@
 """The compiled looper controllers: every looper of a chunk sampled once per control period.
 
 The readable numpy reference of what they compute is ``millsim.control.mill_controller`` (tests/sim/
-test_kernel.py compares the two). The kernel works from the same designs with exact rewrites: the ISMC
-surface s = G (x - R) only needs G R, so the kernel integrates G A and G B (2x7, 2x2) instead of the
-7-state integral R; divisions by the paper's units are multiplications.
+test_kernel.py compares the two). The kernel works from the same designs with one exact rewrite: the
+ISMC surface s = G (x - R) only needs G R, so the kernel integrates G A and G B (2x7, 2x2, in the
+controller table) instead of the 7-state integral R.
 """
 
 import math
