@@ -9,7 +9,8 @@ Measures, in one run of this script:
 * ``rtf_batch``: the aggregate real-time factor (member-seconds per wall second) of
   ``BatchSimulation`` with N = 1, 10, 100 members (seeds 1..N, so different disturbances), over a
   shorter horizon (``--batch-seconds``), recording every period and dropping each advance's Blocks
-  before the next, as a consumer that reduces them does (so the engine records into the same buffer);
+  before the next and giving their buffer back (``release_records``), as a consumer that reduces them
+  does (so the engine records into the same buffer);
 * ``rtf_batch_100_record_every_10`` and ``..._1000``: the batch of 100 again, recording one period in
   ten (as 19 of the 22 nightly scenarios do) and in a thousand, so that the cost of the records
   (memory-bound at N = 100) shows beside the engine's own;
@@ -17,8 +18,8 @@ Measures, in one run of this script:
   records into freshly mapped memory (what a consumer that keeps whole traces pays);
 * ``speedup_vs_solve_ivp``: ``rtf_single`` over the real-time factor of
   ``millsim.sim.reference.integrate_reference`` (DOP853, rtol 1e-10, on ``millsim.physics.mill.rhs``,
-  the engine's own controllers), timed over ``--peer-seconds`` of the disturbed run (from t = 1 s) and
-  scaled.
+  the numpy reference of the engine's controllers), timed over ``--peer-seconds`` of the disturbed run
+  (from t = 1 s) and scaled.
 
 Only the engine is timed: disturbance tables are sampled beforehand (their cost is printed apart) and
 the kernel is compiled (or loaded from numba's cache) before the clocks start. The process is pinned
@@ -52,7 +53,7 @@ from millsim.schedule import load_schedule  # noqa: E402
 from millsim.signals import DisturbanceTable  # noqa: E402
 from millsim.sim.batch import BatchMember, BatchSimulation  # noqa: E402
 from millsim.sim.engine import Simulation  # noqa: E402
-from millsim.sim.reference import integrate_reference  # noqa: E402
+from millsim.sim.reference import integrate_reference, reference_controller  # noqa: E402
 
 SCENARIO = ROOT / "schedules" / "scenarios" / "plantwide-paper.yaml"
 SINGLE_SECONDS = 60.0
@@ -121,12 +122,14 @@ def best(runs: list[Clocks]) -> Clocks:
 
 
 def time_single(scenario, p, controllers, dist) -> Clocks:
-    """Times of one run through ``dist`` in the runner's blocks."""
+    """Times of one run through ``dist`` in the runner's blocks, each Block dropped and its buffer given back
+    (the runner keeps its Blocks, and so records into fresh memory: about 3 % slower on this figure)."""
     sim = make_sim(scenario, p, controllers)
     clocks = Clocks()
     with clocks:
         for k0 in range(0, dist.shape[0], BLOCK_PERIODS):
             sim.advance(dist[k0 : k0 + BLOCK_PERIODS])
+            sim.release_records()
     assert sim.status == 0 and sim.k == dist.shape[0], "the benchmark run must not diverge"
     return clocks
 
@@ -145,8 +148,9 @@ def batch_inputs(scenario, p, n_members: int, seconds: float) -> tuple[list, lis
 
 def time_batch(scenario, p, controllers, tables, blocks, record_every: int | None = None, keep: bool = False) -> Clocks:
     """Times of ``BatchSimulation.advance_with`` through ``blocks``; ``record_every`` overrides the scenario's.
-    The returned Blocks are dropped at once, as by a consumer that reduces each advance before the next
-    (so the engine writes the same record buffer again), or with ``keep`` all kept to the end."""
+    The returned Blocks are dropped at once and their buffer given back, as by a consumer that reduces each
+    advance before the next (so the engine writes the same record buffer again), or with ``keep`` all kept
+    to the end."""
     batch = BatchSimulation(
         [BatchMember(p, controllers, t, scenario.speed_cascade) for t in tables],
         period_s=scenario.control_period_s,
@@ -160,19 +164,23 @@ def time_batch(scenario, p, controllers, tables, blocks, record_every: int | Non
         if keep:
             kept.append(out)
         del out
+        if not keep:
+            batch.release_records()  # nothing of the Blocks is in use: the next advance may write their memory
     assert batch.running.all(), "the benchmark batch must not diverge"
     return clocks
 
 
 def time_solve_ivp(scenario, p, controllers, dist, seconds: float) -> Clocks:
-    """Times of integrate_reference over ``seconds`` from t = 1 s (the engine brings it there)."""
+    """Times of integrate_reference over ``seconds`` from t = 1 s; the peer runs its own first second, untimed
+    (its numpy controllers start from a fresh state, not from the kernel's)."""
     start_k = int(round(1.0 / scenario.control_period_s))
     n = int(round(seconds / scenario.control_period_s))
     sim = make_sim(scenario, p, controllers)
-    sim.advance(dist[:start_k])
+    controller = reference_controller(sim)
+    integrate_reference(sim, dist[:start_k], controller=controller)
     clocks = Clocks()
     with clocks:
-        integrate_reference(sim, dist[start_k : start_k + n])
+        integrate_reference(sim, dist[start_k : start_k + n], controller=controller)
     return clocks
 
 

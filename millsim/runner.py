@@ -17,6 +17,7 @@ from millsim.scenario import CoilChange, ControllerSet, Scenario
 from millsim.schedule import Schedule, to_params
 from millsim.setpoint import apply_setpoint
 from millsim.signals import DisturbanceTable
+from millsim.sim import kernel
 from millsim.sim.engine import STATUS_NAMES, Block, Simulation
 from millsim.sim.result import SimResult
 from millsim.units import CM_S, DEG, KNM, MPA
@@ -104,7 +105,7 @@ def run_scenario(
     events = sorted(scenario.events, key=lambda e: e.time_s)
     blocks, dists, log = [], [], []
     for k_stop, event in _segments(events, n_total, scenario.control_period_s):
-        while sim.k < k_stop and sim.status == 0:
+        while sim.k < k_stop and sim.status == kernel.OK:
             k1 = min(k_stop, sim.k + BLOCK_PERIODS)
             dist = table.block(sim.k, k1)
             block = sim.advance(dist)
@@ -112,9 +113,10 @@ def run_scenario(
             dists.append(dist[block.k - (k1 - dist.shape[0])])
             if progress:
                 progress(sim.k / n_total)
-        if sim.status != 0:
+        if sim.status != kernel.OK:
             break
         if event is not None and event.kind == "coil-change":
+            assert coil_schedules is not None  # check_events refused a coil change without them
             p = build_mill(scenario, coil_schedules[event.schedule])
             sim, table = _start_coil(scenario, p, controller_set, options, seed, k0=sim.k)
             log.append({"t_s": sim.t_s, **event.model_dump()})
@@ -210,7 +212,8 @@ def compare_controllers(
 
     Peaks of a noisy run depend on the realisation; the mean over the listed seeds is what is compared.
     """
-    report = {"scenario": scenario.name, "results": {}}
+    results_by_set: dict[str, dict] = {}
+    report = {"scenario": scenario.name, "results": results_by_set}
     runs = {}
     for cs in scenario.controller_sets():
         results = [
@@ -218,7 +221,7 @@ def compare_controllers(
             for seed in seeds_of(scenario)
         ]
         runs[cs.label] = results
-        report["results"][cs.label] = _mean_report(results, scenario.window_start_s(), seeds_of(scenario))
+        results_by_set[cs.label] = _mean_report(results, scenario.window_start_s(), seeds_of(scenario))
     if keep_results:
         report["_runs"] = runs
     return report
