@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from millsim.errors import MillsimError
-from services.regress.worker import CaseResult
+from services.regress.results import CaseResult
 
 SCHEMA = 1
 DEFAULT_TOLERANCES = {

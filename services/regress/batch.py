@@ -12,10 +12,9 @@ from dataclasses import dataclass
 
 from millsim.control.pid import PID_SCHEMES
 from millsim.schedule import schedule_hash, to_params
+from services.regress.results import CaseResult, DesignOutcome
 from services.regress.suite import Case
 from services.regress.worker import (
-    CaseResult,
-    DesignOutcome,
     DesignTask,
     PlotTask,
     crash_reason,

@@ -6,8 +6,8 @@ from pathlib import Path
 from millsim.errors import MillsimError
 from services.regress.baselines import CaseVerdict, compare_case, load_baseline
 from services.regress.batch import BatchRun
+from services.regress.results import CaseResult
 from services.regress.suite import SuiteScenario
-from services.regress.worker import CaseResult
 
 
 @dataclass(frozen=True)

@@ -24,43 +24,12 @@ from millsim.scenario import Scenario
 from millsim.schedule import Schedule
 from millsim.sim.result import SimResult
 from millsim.units import DEG, MPA
+from services.regress.results import CaseResult, DesignOutcome, Traces
 
 MAX_TRACE_POINTS = 800
 # Deformation resistance is about 1.155 x the flow stress (schedules' `sources`); a strip pulled to its
 # flow stress between two stands necks and tears.
 FLOW_STRESS_PER_RESISTANCE = 1 / 1.155
-
-
-@dataclass(frozen=True)
-class Traces:
-    """Decimated per-looper traces of one run, in the report's units (deg, MPa)."""
-
-    t_s: np.ndarray
-    theta_deg: np.ndarray
-    sigma_mpa: np.ndarray
-    theta_ref_deg: np.ndarray
-    sigma_ref_mpa: np.ndarray
-    looper_numbers: tuple[int, ...]
-
-
-@dataclass(frozen=True)
-class CaseResult:
-    """The outcome of one case: ``status`` is ok, slack, diverged, strip-break, nan or crashed."""
-
-    scenario_name: str
-    key: str
-    controller_set: str
-    seed: int
-    status: str
-    reason: str
-    kpis: dict | None
-    traces: Traces | None
-    wall_s: float
-    worker: str
-
-    @property
-    def ok(self) -> bool:
-        return self.status == "ok"
 
 
 @dataclass(frozen=True)
@@ -72,15 +41,6 @@ class DesignTask:
     number: int
     controller: str
     options: ControllerOptions
-
-
-@dataclass(frozen=True)
-class DesignOutcome:
-    number: int
-    controller: str
-    schedule_name: str
-    wall_s: float
-    error: str
 
 
 @dataclass(frozen=True)
@@ -142,7 +102,8 @@ def design_task(task: DesignTask) -> DesignOutcome:
 
 
 def plot_task(task: PlotTask) -> bytes | None:
-    """The scenario's figure as PNG bytes (matplotlib is imported only where figures are drawn)."""
+    """The scenario's figure as PNG bytes."""
+    # matplotlib only in the process that draws: a worker that only runs cases never pays its import
     from services.regress.plots import scenario_figure_png
 
     return scenario_figure_png(task.results, task.event_times_s)

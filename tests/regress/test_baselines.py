@@ -11,7 +11,7 @@ from services.regress.baselines import (
     updated_baseline,
     write_baseline,
 )
-from services.regress.worker import CaseResult
+from services.regress.results import CaseResult
 
 TOL = {"sigma_rms_mpa": {"rel": 0.05, "abs": 0.01}, "settling_time_s": {"rel": 0.1, "abs": 0.05}}
 
