@@ -156,7 +156,7 @@ def run(args) -> dict:
 
     from services.bus.zenoh_bus import ZenohBus
     from services.live import CoilPlan, LiveConfig, LiveMill, design_coil, tune_for_real_time
-    from services.server import ScheduleStore
+    from services.schedule_store import ScheduleStore
     from services.settings import SCHEDULES_DIR
 
     endpoint = free_endpoint()

@@ -16,7 +16,8 @@ from millsim.errors import MillsimError
 from services.api.routes import mill, runs, schedules
 from services.jobs import QueueFull, UnknownRun
 from services.live import MillBusy
-from services.server import Runtime, UnknownSchedule
+from services.runtime import Runtime
+from services.schedule_store import UnknownSchedule
 from services.settings import Settings
 
 STATUS_OF = (

@@ -7,7 +7,8 @@ from fastapi import Depends, HTTPException, Request, status
 
 from services.jobs import RunQueue
 from services.live import LiveMill
-from services.server import Runtime, ScheduleStore
+from services.runtime import Runtime
+from services.schedule_store import ScheduleStore
 from services.settings import Settings
 
 

@@ -18,7 +18,8 @@ import zenoh
 from services.api.app import create_app
 from services.bus import keys
 from services.bus.zenoh_bus import build_config
-from services.server import Runtime, bind_socket
+from services.runtime import Runtime
+from services.server import bind_socket
 from services.settings import Settings
 
 STARTUP_TIMEOUT_S = 180  # a fresh checkout compiles the numba kernels (~20 s) and synthesises six controllers

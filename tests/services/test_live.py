@@ -17,7 +17,7 @@ from services.archive import archive_info, iter_messages
 from services.bus import keys
 from services.bus.zenoh_bus import ZenohBus, build_config
 from services.live import CoilPlan, LiveConfig, LiveMill, design_coil, prune_archives
-from services.server import ScheduleStore
+from services.schedule_store import ScheduleStore
 from services.settings import SCHEDULES_DIR
 
 pytestmark = [pytest.mark.service, pytest.mark.timeout(120)]

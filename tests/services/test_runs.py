@@ -12,7 +12,7 @@ from mcap.reader import make_reader
 
 from services.bus import keys
 from services.jobs import RunQueue, prepare_run
-from services.server import ScheduleStore
+from services.schedule_store import ScheduleStore
 
 pytestmark = [pytest.mark.service, pytest.mark.timeout(180)]
 

@@ -1,0 +1,102 @@
+"""What a running ``millsim serve`` holds: the bus, the live mill and its design process, the run queue and
+the schedule store.
+
+``Runtime.start`` opens everything in dependency order and refuses a bad setting, schedule or taken port
+with one line before uvicorn starts; ``Runtime.close`` stops in reverse order. Tests and benchmarks start
+a ``Runtime`` the same way on ephemeral ports.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import logging
+
+from services.bus.zenoh_bus import ZenohBus
+from services.jobs import RunQueue
+from services.live import CoilPlan, DesignPool, LiveConfig, LiveMill, design_coil, tune_for_real_time
+from services.schedule_store import ScheduleStore, StoredSchedule
+from services.settings import LIVE_CONTROL_PERIOD_S, Settings, SettingsError
+
+_log = logging.getLogger(__name__)
+
+
+class Runtime:
+    """Everything ``millsim serve`` owns besides the HTTP server."""
+
+    def __init__(self, settings: Settings):
+        self.settings = settings
+        self.store = ScheduleStore(settings.archive_dir / "schedules")
+        self.bus: ZenohBus | None = None
+        self.mill: LiveMill | None = None
+        self.designer: DesignPool | None = None
+        self.jobs: RunQueue | None = None
+        self.default_schedule: StoredSchedule | None = None
+
+    def start(self) -> None:
+        """Open in dependency order; a refusal (schedule, port, config) is one MillsimError line."""
+        s = self.settings
+        try:
+            s.archive_dir.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise SettingsError(f"setting archive_dir={str(s.archive_dir)!r}: cannot create: {exc.strerror}") from None
+        self.store.load()
+        self.default_schedule = self.store.add_file(s.schedule)
+        plan = CoilPlan(
+            self.default_schedule.schedule, self.default_schedule.id, self.default_schedule.document, s.controller
+        )
+        try:
+            self.bus = ZenohBus.open(
+                s.mill,
+                listen=s.zenoh_resolved_listen,
+                connect=s.zenoh_connect or (),
+                mode=s.zenoh_resolved_mode,
+                config_file=s.zenoh_config,
+                queue_size=s.telemetry_queue_size,
+            )
+        except ValueError as exc:
+            raise SettingsError(f"zenoh: {exc}") from None
+        self.designer = DesignPool()
+        self.mill = LiveMill(live_config(s), self.bus, self.designer)
+        design = design_coil(plan)  # imports the synthesis stack: the heap is complete before it is frozen
+        tune_for_real_time()  # before the mill rolls: the collection walks a million objects
+        self.mill.start()
+        # on a fresh checkout the first coil compiles the kernel into numba's cache, so the run workers
+        # started after it load the kernel instead of compiling it once more each
+        self.mill.install_coil(design)
+        self.bus.on_setpoint(self.mill.on_bus_setpoint)
+        self.bus.serve_state(self.mill.state)
+        self.jobs = RunQueue(s.archive_dir, s.mill, s.workers, s.max_queued_runs)
+        self.jobs.start()
+
+    def wait_ready(self, timeout_s: float = 120.0) -> None:
+        """Wait until the design and run worker processes have started (their imports take seconds)."""
+        cf.wait([self.designer.warm], timeout=timeout_s)
+        self.jobs.wait_ready(timeout_s)
+
+    def close(self) -> None:
+        for part, stop in (
+            (self.mill, "close"),
+            (self.bus, "close"),
+            (self.designer, "shutdown"),
+            (self.jobs, "close"),
+        ):
+            if part is not None:
+                try:
+                    getattr(part, stop)()
+                except Exception:  # noqa: BLE001 - stop the rest whatever one part does
+                    _log.exception("stopping %s failed", type(part).__name__)
+
+
+def live_config(s: Settings) -> LiveConfig:
+    """The live mill's pacing, sampling and archiving, from the server's settings."""
+    archive_every = max(1, round(s.telemetry_rate_hz / s.live_archive_rate_hz))
+    return LiveConfig(
+        mill=s.mill,
+        period_s=LIVE_CONTROL_PERIOD_S,
+        block_periods=s.block_periods,
+        record_every=s.record_every,
+        archive_dir=s.archive_dir if s.live_archive else None,
+        archive_every=archive_every,
+        archive_segment_s=s.live_archive_segment_s,
+        archive_keep_bytes=int(s.live_archive_keep_mb * 2**20),
+    )
