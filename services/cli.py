@@ -69,13 +69,13 @@ def cmd_serve(args) -> None:
 
 
 def cmd_archive_info(args) -> None:
-    from services.archive import archive_info
+    from services.archive.reader import archive_info
 
     _print_json(archive_info(args.file).to_json())
 
 
 def cmd_archive_export(args) -> None:
-    from services.archive import export_csv
+    from services.archive.export import export_csv
 
     for path in export_csv(args.file, args.csv):
         print(path)

@@ -104,7 +104,7 @@ def _init_worker(progress_queue, cancel_flags) -> None:
     global _progress_queue, _cancel_flags
     _progress_queue, _cancel_flags = progress_queue, cancel_flags
     ignore_interrupts()
-    import services.archive  # noqa: F401
+    import services.archive.writer  # noqa: F401
 
     warm_kernel()
 
@@ -156,7 +156,7 @@ def _report_progress(spec: RunSpec, fraction: float) -> None:
 
 def execute_run(spec: RunSpec) -> RunOutcome:
     """Run every (controller set, seed) of the scenario, archive them in one MCAP file, return the KPIs."""
-    from services.archive import ArchiveError
+    from services.archive.writer import ArchiveError
 
     started = time.perf_counter()
     part = Path(spec.archive_path + ".part")
@@ -234,7 +234,7 @@ def variant_mill(mill: str, label: str, seed: int) -> str:
 
 def _open_run_archive(spec: RunSpec, path: Path):
     from millsim.schedule import schedule_hash
-    from services.archive import ArchiveWriter
+    from services.archive.writer import ArchiveWriter
     from services.live import package_versions, schedule_yaml
 
     scenario = spec.scenario
@@ -348,7 +348,7 @@ def archive_stride(scenario, archive_rate_hz: float) -> int:
 
 
 def _channel_counts(path: str) -> dict[str, int]:
-    from services.archive import archive_info
+    from services.archive.reader import archive_info
 
     return archive_info(path).channels
 

@@ -1027,7 +1027,7 @@ def _rolling_state(snap: _Snapshot) -> dict:
 def open_coil_archive(config: LiveConfig, number: int, design: CoilDesign, started_utc: str, part: int = 1):
     """The MCAP file of one live coil (``part`` > 1: its next segment), its metadata and the schedule
     attached."""
-    from services.archive import ArchiveWriter
+    from services.archive.writer import ArchiveWriter
 
     plan = design.plan
     directory = config.archive_dir / "live"

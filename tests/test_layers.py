@@ -40,7 +40,10 @@ def test_simulation_does_not_import_scenarios():
 
 
 def test_one_adapter_per_io_library():
-    owners = {"zenoh": {"services/bus/zenoh_bus.py"}, "mcap": {"services/archive.py"}}
+    owners = {
+        "zenoh": {"services/bus/zenoh_bus.py"},
+        "mcap": {"services/archive/writer.py", "services/archive/reader.py"},
+    }
     for lib, allowed in owners.items():
         users = {
             str(p.relative_to(ROOT))

@@ -15,15 +15,9 @@ from pathlib import Path
 import pytest
 from mcap.reader import SeekingReader
 
-from services.archive import (
-    ArchiveError,
-    ArchiveWriter,
-    archive_info,
-    csv_name,
-    export_csv,
-    is_complete,
-    iter_messages,
-)
+from services.archive.export import csv_name, export_csv
+from services.archive.reader import archive_info, is_complete, iter_messages
+from services.archive.writer import ArchiveError, ArchiveWriter
 from services.bus import keys
 
 pytestmark = pytest.mark.timeout(60)
@@ -244,7 +238,7 @@ def test_archive_cut_mid_chunk_keeps_the_complete_chunks(tmp_path):
 
 WRITER_SCRIPT = textwrap.dedent("""
     import sys, time
-    from services.archive import ArchiveWriter
+    from services.archive.writer import ArchiveWriter
     archive = ArchiveWriter(sys.argv[1], metadata={"run": "killed"}, chunk_size=8 * 1024,
                             flush_interval_s=0.05)
     for seq in range(10**9):
@@ -280,12 +274,6 @@ def test_archive_of_a_killed_run_is_readable_up_to_its_last_chunk(tmp_path):
 
 def test_archive_cli_info_and_export(tmp_path):
     """`millsim archive info` and `export --csv` on a real file, as a person would run them."""
-    import json
-    import subprocess
-    import sys
-
-    from services.archive import ArchiveWriter
-
     path = tmp_path / "cli.mcap"
     writer = ArchiveWriter(path, metadata={"seed": "3"}, attachments={"schedule.yaml": b"name: x\n"})
     for k in range(10):

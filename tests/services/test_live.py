@@ -13,7 +13,7 @@ import yaml
 import zenoh
 from mcap.reader import make_reader
 
-from services.archive import archive_info, iter_messages
+from services.archive.reader import archive_info, iter_messages
 from services.bus import keys
 from services.bus.zenoh_bus import ZenohBus, build_config
 from services.live import CoilPlan, LiveConfig, LiveMill, design_coil, prune_archives
