@@ -17,7 +17,6 @@ import contextlib
 import json
 import logging
 import math
-import multiprocessing
 import os
 import re
 import secrets
@@ -31,7 +30,22 @@ from typing import Any
 
 import numpy as np
 
+from millsim.control.base import check_controller_name
 from millsim.errors import MillsimError, ScenarioError
+from millsim.kpi import mean_kpis, run_kpis
+from millsim.physics.trim import isolated_looper, trim_mill
+from millsim.runner import build_mill, check_events, design_looper, design_loopers, run_scenario, seeds_of
+from millsim.scenario import load_scenario, parse_scenario
+from millsim.schedule import load_schedule, parse_schedule, schedule_hash, to_params
+from millsim.signals import DisturbanceTable
+from millsim.sim.engine import Simulation
+from services.archive.metadata import package_versions, schedule_yaml
+from services.archive.reader import archive_info
+from services.archive.writer import ArchiveError, ArchiveWriter
+from services.bus import keys
+from services.procs import SPAWN, ignore_interrupts, spawn_pool
+from services.settings import SCENARIOS_DIR, SCHEDULES_DIR
+from services.telemetry import MillSamples, TelemetryKeys, stand_numbers, telemetry_messages
 
 _log = logging.getLogger(__name__)
 
@@ -104,32 +118,17 @@ def _init_worker(progress_queue, cancel_flags) -> None:
     global _progress_queue, _cancel_flags
     _progress_queue, _cancel_flags = progress_queue, cancel_flags
     ignore_interrupts()
-    import services.archive.writer  # noqa: F401
-
     warm_kernel()
 
 
 def warm_kernel() -> None:
     """Load (or compile, on a fresh checkout) the simulation kernel before the first run needs it."""
-    from millsim.physics.trim import isolated_looper
-    from millsim.runner import design_looper
-    from millsim.schedule import load_schedule, to_params
-    from millsim.sim.engine import Simulation
-    from services.settings import SCHEDULES_DIR
-
     try:
         p = to_params(load_schedule(SCHEDULES_DIR / "paper-table2.yaml"))
         sim = Simulation(isolated_looper(p, 4), [design_looper(p, 4, "hinf")])
         sim.advance(np.zeros((1, sim.layout.n_disturbances)))
     except MillsimError as exc:  # a slower first run, not a broken worker
         _log.warning("kernel warm-up skipped: %s", exc)
-
-
-def ignore_interrupts() -> None:
-    """Ctrl-C reaches the whole process group; the server, not the worker, decides when a worker stops."""
-    import signal
-
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def finite_or_none(value):
@@ -156,8 +155,6 @@ def _report_progress(spec: RunSpec, fraction: float) -> None:
 
 def execute_run(spec: RunSpec) -> RunOutcome:
     """Run every (controller set, seed) of the scenario, archive them in one MCAP file, return the KPIs."""
-    from services.archive.writer import ArchiveError
-
     started = time.perf_counter()
     part = Path(spec.archive_path + ".part")
     writer = None
@@ -189,9 +186,6 @@ def _abandon(writer, part: Path, outcome: RunOutcome) -> RunOutcome:
 
 def _run_variants(spec: RunSpec, writer) -> dict:
     """``compare_controllers`` with progress, cancellation and the archive: one entry per controller set."""
-    from millsim.kpi import mean_kpis, run_kpis
-    from millsim.runner import run_scenario, seeds_of
-
     scenario = spec.scenario
     seeds = seeds_of(scenario)
     n_variants = len(scenario.controller_sets()) * len(seeds)
@@ -233,10 +227,6 @@ def variant_mill(mill: str, label: str, seed: int) -> str:
 
 
 def _open_run_archive(spec: RunSpec, path: Path):
-    from millsim.schedule import schedule_hash
-    from services.archive.writer import ArchiveWriter
-    from services.live import package_versions, schedule_yaml
-
     scenario = spec.scenario
     metadata = {
         "kind": "batch-run",
@@ -262,8 +252,6 @@ def _open_run_archive(spec: RunSpec, path: Path):
 
 def _archive_controllers(writer, spec: RunSpec, cs) -> None:
     """Gains and gamma of every looper's controller under this set (``LooperController.summary()``)."""
-    from millsim.runner import build_mill, design_loopers
-
     p = build_mill(spec.scenario, spec.schedule)
     controllers = design_loopers(p, cs)  # cache hits: run_scenario designed the same ones
     writer.add_metadata(
@@ -274,12 +262,6 @@ def _archive_controllers(writer, spec: RunSpec, cs) -> None:
 
 def _archive_result(writer, spec: RunSpec, cs, seed: int, result) -> None:
     """One variant's telemetry at ``archive_rate_hz``, its events, and how it ended."""
-    from millsim.physics.trim import trim_mill
-    from millsim.runner import build_mill
-    from millsim.signals import DisturbanceTable
-    from services.bus import keys
-    from services.live import MillSamples, TelemetryKeys, stand_numbers, telemetry_messages
-
     scenario = spec.scenario
     p = build_mill(scenario, spec.schedule)
     mill = variant_mill(spec.mill, cs.label, seed)
@@ -348,8 +330,6 @@ def archive_stride(scenario, archive_rate_hz: float) -> int:
 
 
 def _channel_counts(path: str) -> dict[str, int]:
-    from services.archive.reader import archive_info
-
     return archive_info(path).channels
 
 
@@ -404,11 +384,6 @@ class PreparedRun:
 
 def check_run(scenario, schedule, archive_rate_hz: float, max_run_sim_s: float, coil_schedules=None) -> None:
     """Refuse, before queuing, what the worker would only refuse later: one line naming the field."""
-    from millsim.control.base import check_controller_name
-    from millsim.physics.trim import trim_mill
-    from millsim.runner import build_mill, check_events, seeds_of
-    from millsim.signals import DisturbanceTable
-
     p = build_mill(scenario, schedule)
     check_events(scenario, p, coil_schedules)
     for i, cs in enumerate(scenario.controller_sets()):
@@ -443,8 +418,6 @@ def prepare_run(
     ``resolve_schedule(ref)`` returns ``(schedule, document, schedule_id)`` for a stored id or a schedule
     file name, or raises a ``MillsimError``.
     """
-    from millsim.scenario import parse_scenario
-
     scenario = load_named_scenario(scenario_doc) if isinstance(scenario_doc, str) else parse_scenario(scenario_doc)
     update = {}
     if controllers:
@@ -470,9 +443,6 @@ def prepare_run(
 
 def load_named_scenario(name: str, directory: Path | None = None):
     """A scenario file of ``schedules/scenarios/`` by name (``paper-fig5`` or ``paper-fig5.yaml``)."""
-    from millsim.scenario import load_scenario
-    from services.settings import SCENARIOS_DIR
-
     directory = directory or SCENARIOS_DIR
     stem = name.removesuffix(".yaml").removesuffix(".yml")
     known = sorted(p.stem for p in directory.glob("*.yaml"))
@@ -489,9 +459,8 @@ class RunQueue:
             raise ValueError(f"max_queued_runs + workers must stay below {CANCEL_SLOTS}")
         self.archive_dir = Path(archive_dir)
         self.mill, self.workers, self.max_queued = mill, workers, max_queued
-        self._ctx = multiprocessing.get_context("spawn")
-        self._progress = self._ctx.Queue()
-        self._cancel = self._ctx.RawArray("b", CANCEL_SLOTS)
+        self._progress = SPAWN.Queue()
+        self._cancel = SPAWN.RawArray("b", CANCEL_SLOTS)
         self._lock = threading.RLock()
         self._records: dict[str, RunRecord] = {}
         self._futures: dict[str, cf.Future] = {}
@@ -512,9 +481,7 @@ class RunQueue:
         self._recover()
 
     def _new_pool(self) -> cf.ProcessPoolExecutor:
-        pool = cf.ProcessPoolExecutor(
-            self.workers, mp_context=self._ctx, initializer=_init_worker, initargs=(self._progress, self._cancel)
-        )
+        pool = spawn_pool(self.workers, initializer=_init_worker, initargs=(self._progress, self._cancel))
         # spawn every worker now, not when the first runs arrive
         self._warm = [pool.submit(_ping) for _ in range(self.workers)]
         return pool
@@ -718,9 +685,6 @@ class RunQueue:
 
     def _recover(self) -> None:
         """Load the runs of earlier starts; those not finished run again from their stored request."""
-        from millsim.scenario import parse_scenario
-        from millsim.schedule import parse_schedule
-
         for path in sorted(self.archive_dir.glob("*.json")):
             if not RUN_ID.fullmatch(path.stem):
                 continue

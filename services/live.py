@@ -19,15 +19,13 @@ leaves the mill rolling, changes nothing and is published on ``events`` with its
 from __future__ import annotations
 
 import concurrent.futures as cf
-import functools
 import gc
 import logging
-import multiprocessing
 import queue
 import sys
 import threading
 import time
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from datetime import UTC, datetime
 from pathlib import Path
@@ -38,15 +36,17 @@ import numpy as np
 from millsim.control.base import LooperController, check_controller_name
 from millsim.errors import MillsimError, ScheduleError, SetpointError
 from millsim.params import MillParams
-from millsim.physics import slip
 from millsim.physics.mill import layout_of
 from millsim.runner import design_looper
 from millsim.schedule import Schedule, schedule_hash, to_params
 from millsim.sim import kernel
 from millsim.sim.engine import STATUS_NAMES, Block, Simulation
-from millsim.sim.result import SimResult
-from millsim.units import DEG, KNM, MM, MPA
+from millsim.units import DEG, MPA
+from services.archive.metadata import metadata_text, package_versions, schedule_yaml
+from services.archive.writer import ArchiveWriter
 from services.bus import keys
+from services.procs import ignore_interrupts, spawn_pool
+from services.telemetry import MillSamples, TelemetryKeys, stand_numbers, telemetry_messages
 
 _log = logging.getLogger(__name__)
 
@@ -69,191 +69,6 @@ class Publisher(Protocol):
     def stats(self) -> dict[str, int]: ...
 
 
-# --- telemetry messages, shared with the batch runs' archives -----------------------------------------
-
-
-@dataclass(frozen=True)
-class MillSamples:
-    """Samples of every looper and stand at some control instants: SI, except ``u0``, ``u1``, ``s`` in the
-    paper's units (kN*m, cm/s), as the controllers produce them.
-
-    Arrays are ``(N,)`` for ``k``, ``(N, loopers)`` or ``(N, loopers, 2)`` per looper, ``(N, stands)`` per stand.
-    """
-
-    k: np.ndarray
-    period_s: float
-    theta_rad: np.ndarray
-    omega_rad_s: np.ndarray
-    sigma_pa: np.ndarray
-    torque_nm: np.ndarray
-    theta_ref_rad: np.ndarray
-    sigma_ref_pa: np.ndarray
-    u0: np.ndarray
-    u1: np.ndarray
-    s: np.ndarray
-    speed_m_s: np.ndarray
-    speed_ref_m_s: np.ndarray
-    exit_thickness_m: np.ndarray
-    forward_slip: np.ndarray
-
-    def __len__(self) -> int:
-        return int(self.k.size)
-
-    @classmethod
-    def from_block(cls, block: Block, sim_layout, p: MillParams, period_s: float) -> MillSamples:
-        """The samples a ``Simulation.advance`` recorded, with no gauge or resistance disturbance."""
-        x, u = block.x, block.u
-        exit_m = np.broadcast_to(p.stands.exit_thickness_m, (block.k.size, p.n_stands))
-        sigma = x[:, sim_layout.sigma]
-        return cls(
-            block.k,
-            period_s,
-            x[:, sim_layout.theta],
-            x[:, sim_layout.omega],
-            sigma,
-            x[:, sim_layout.torque],
-            block.theta_ref,
-            block.sigma_ref,
-            block.u0,
-            block.u1,
-            block.s,
-            x[:, sim_layout.speed],
-            u[:, sim_layout.speed_ref],
-            exit_m,
-            forward_slips(p, sigma, exit_m, None),
-        )
-
-    @classmethod
-    def from_result(
-        cls,
-        r: SimResult,
-        p: MillParams,
-        rows: np.ndarray,
-        k: np.ndarray,
-        period_s: float,
-        delta_h_m: np.ndarray,
-        delta_k_pa: np.ndarray,
-    ) -> MillSamples:
-        """Rows ``rows`` of a batch run's result; ``delta_h_m``, ``delta_k_pa`` are its disturbances there."""
-        exit_m = p.stands.exit_thickness_m + delta_h_m
-        sigma = r.sigma_pa[rows]
-        return cls(
-            k,
-            period_s,
-            r.theta_rad[rows],
-            r.omega_rad_s[rows],
-            sigma,
-            r.torque_nm[rows],
-            r.theta_ref_rad[rows],
-            r.sigma_ref_pa[rows],
-            r.u0[rows],
-            r.u1[rows],
-            r.s[rows],
-            r.speed_m_s[rows],
-            r.speed_ref_m_s[rows],
-            exit_m,
-            forward_slips(p, sigma, exit_m, delta_k_pa),
-        )
-
-
-def forward_slips(p: MillParams, sigma_pa: np.ndarray, exit_m: np.ndarray, delta_k_pa: np.ndarray | None) -> np.ndarray:
-    """Forward slip of every stand at every sample (``millsim.physics.mill.stand_slips``, row-wise)."""
-    n = sigma_pa.shape[0]
-    entry_m = np.concatenate([np.full((n, 1), p.strip.entry_thickness_m), exit_m[:, :-1]], axis=1)
-    tensions = np.concatenate(
-        [np.full((n, 1), p.entry_tension_pa), sigma_pa, np.full((n, 1), p.exit_tension_pa)], axis=1
-    )
-    resistance = p.stands.deformation_resistance_pa + (0.0 if delta_k_pa is None else delta_k_pa)
-    return slip.forward_slip(
-        entry_m, exit_m, p.stands.work_roll_radius_m, resistance, tensions[:, 1:], tensions[:, :-1]
-    )
-
-
-class Message(NamedTuple):
-    """One sample for the bus and the archive: the key is also the archive topic."""
-
-    key: str
-    kind: str  # archive schema: looper_telemetry, stand_telemetry, event
-    log_time_ns: int
-    payload: dict[str, Any]
-
-
-class TelemetryKeys:
-    """The keys of one mill's loopers and stands, and the running ``seq`` of each key."""
-
-    def __init__(
-        self,
-        mill: str,
-        looper_numbers: Sequence[int],
-        stand_numbers: Sequence[int],
-        seq: dict[str, int] | None = None,
-    ):
-        self.loopers = [keys.looper_telemetry(n, mill) for n in looper_numbers]
-        self.stands = [keys.stand_telemetry(n, mill) for n in stand_numbers]
-        self.seq = {} if seq is None else seq
-
-
-def telemetry_messages(samples: MillSamples, controllers: Sequence[str], tkeys: TelemetryKeys) -> Iterator[Message]:
-    """The looper and stand telemetry of every sample, in boundary units, sample by sample.
-
-    Unit conversion is done on whole arrays; the per-message work is one dict literal (this runs for
-    every sample of every looper and stand, 13 000 times a second at 1 kHz).
-    """
-    period_ns = round(samples.period_s * 1e9)
-    t = np.round(samples.k * samples.period_s, 9).tolist()  # 8.95, not 8.950000000000001
-    t_ns = (samples.k * period_ns).tolist()
-    theta, omega = (samples.theta_rad / DEG).tolist(), (samples.omega_rad_s / DEG).tolist()
-    sigma, torque = (samples.sigma_pa / MPA).tolist(), (samples.torque_nm / KNM).tolist()
-    theta_ref, sigma_ref = (samples.theta_ref_rad / DEG).tolist(), (samples.sigma_ref_pa / MPA).tolist()
-    u0, u1, s = samples.u0.tolist(), samples.u1.tolist(), samples.s.tolist()
-    speed, speed_ref = samples.speed_m_s.tolist(), samples.speed_ref_m_s.tolist()
-    exit_mm, forward_slip = (samples.exit_thickness_m / MM).tolist(), samples.forward_slip.tolist()
-    seq = tkeys.seq
-    loopers = list(enumerate(tkeys.loopers))
-    stands = list(enumerate(tkeys.stands))
-    for i, ti in enumerate(t):
-        ni = t_ns[i]
-        for j, key in loopers:
-            n = seq.get(key, 0)
-            seq[key] = n + 1
-            yield Message(
-                key,
-                "looper_telemetry",
-                ni,
-                {
-                    "t": ti,
-                    "theta_deg": theta[i][j],
-                    "omega_deg_s": omega[i][j],
-                    "sigma_mpa": sigma[i][j],
-                    "torque_knm": torque[i][j],
-                    "speed_m_s": speed[i][j],
-                    "theta_ref_deg": theta_ref[i][j],
-                    "sigma_ref_mpa": sigma_ref[i][j],
-                    "u0": u0[i][j],
-                    "u1": u1[i][j],
-                    "s": s[i][j],
-                    "controller": controllers[j],
-                    "seq": n,
-                },
-            )
-        for j, key in stands:
-            n = seq.get(key, 0)
-            seq[key] = n + 1
-            yield Message(
-                key,
-                "stand_telemetry",
-                ni,
-                {
-                    "t": ti,
-                    "speed_m_s": speed[i][j],
-                    "speed_ref_m_s": speed_ref[i][j],
-                    "exit_thickness_mm": exit_mm[i][j],
-                    "forward_slip": forward_slip[i][j],
-                    "seq": n,
-                },
-            )
-
-
 def tune_for_real_time() -> None:
     """Process settings the pacing thread needs, called once the heavy imports are done and before the
     mill rolls (this collection itself takes 0.1-0.2 s): the GIL back within a millisecond of its due
@@ -262,26 +77,6 @@ def tune_for_real_time() -> None:
     sys.setswitchinterval(0.001)
     gc.collect()
     gc.freeze()
-
-
-def stand_numbers(p: MillParams) -> tuple[int, ...]:
-    """Stand numbers of a mill or segment: looper j sits between stands j and j + 1 (F1 is stand 1)."""
-    return tuple(range(p.first_looper, p.first_looper + p.n_stands))
-
-
-@functools.cache  # 10 ms of importlib.metadata, on the telemetry thread at every archive segment otherwise
-def package_versions() -> dict[str, str]:
-    """Versions of the packages a run's numbers depend on, for archive metadata (do not modify it)."""
-    import platform
-    from importlib import metadata
-
-    versions = {"python": platform.python_version()}
-    for name in ("millsim", "numpy", "scipy", "numba", "cvxpy", "clarabel", "pydantic", "eclipse-zenoh", "mcap"):
-        try:
-            versions[name] = metadata.version(name)
-        except metadata.PackageNotFoundError:
-            versions[name] = "absent"
-    return versions
 
 
 # --- coils and their design ----------------------------------------------------------------------------
@@ -328,11 +123,8 @@ def design_coil(plan: CoilPlan) -> CoilDesign:
 
 
 def _warm_up() -> None:
-    """Import the synthesis stack in a fresh design process before the first request needs it."""
-    from services.jobs import ignore_interrupts
-
+    """The design process's initializer (its module imports the synthesis stack on unpickling)."""
     ignore_interrupts()
-    import millsim.runner  # noqa: F401
 
 
 class DesignPool:
@@ -344,9 +136,7 @@ class DesignPool:
         self._executor = self._new()
 
     def _new(self) -> cf.ProcessPoolExecutor:
-        executor = cf.ProcessPoolExecutor(
-            self._max_workers, mp_context=multiprocessing.get_context("spawn"), initializer=_warm_up
-        )
+        executor = spawn_pool(self._max_workers, initializer=_warm_up)
         self.warm = executor.submit(_warm_up)  # start the process now, not at the first coil change
         return executor
 
@@ -875,7 +665,7 @@ class LiveMill:
                 {
                     "t_s": repr(item.t_s),
                     "looper": str(item.fields["looper"]),
-                    "summary": _json(item.fields.get("summary")),
+                    "summary": metadata_text(item.fields.get("summary")),
                 },
             )
 
@@ -1027,8 +817,6 @@ def _rolling_state(snap: _Snapshot) -> dict:
 def open_coil_archive(config: LiveConfig, number: int, design: CoilDesign, started_utc: str, part: int = 1):
     """The MCAP file of one live coil (``part`` > 1: its next segment), its metadata and the schedule
     attached."""
-    from services.archive.writer import ArchiveWriter
-
     plan = design.plan
     directory = config.archive_dir / "live"
     directory.mkdir(parents=True, exist_ok=True)
@@ -1048,8 +836,10 @@ def open_coil_archive(config: LiveConfig, number: int, design: CoilDesign, start
         "seed": "none",
         "telemetry_rate_hz": repr(config.telemetry_rate_hz),
         "archive_rate_hz": repr(config.telemetry_rate_hz / config.archive_every),
-        "controllers": _json({str(n): c.summary() for n, c in zip(design.params.looper_numbers, design.controllers)}),
-        "versions": _json(package_versions()),
+        "controllers": metadata_text(
+            {str(n): c.summary() for n, c in zip(design.params.looper_numbers, design.controllers)}
+        ),
+        "versions": metadata_text(package_versions()),
     }
     return ArchiveWriter(
         path, metadata=metadata, attachments={"schedule.yaml": schedule_yaml(plan.document)}, block_when_full=False
@@ -1076,12 +866,6 @@ def prune_archives(directory: Path, keep_bytes: int, keep: Path) -> list[Path]:
     return deleted
 
 
-def schedule_yaml(document: dict) -> bytes:
-    import yaml
-
-    return yaml.safe_dump(document, sort_keys=False).encode()
-
-
 def _close_quietly(archive) -> None:
     try:
         archive.close()
@@ -1093,12 +877,6 @@ def _finite(value) -> float | None:
     """A float for JSON; None for the NaN of a plant that diverged in the last block."""
     value = float(value)
     return value if np.isfinite(value) else None
-
-
-def _json(value) -> str:
-    import json
-
-    return json.dumps(value, allow_nan=False, default=lambda o: o.tolist())
 
 
 def _reason(exc: BaseException) -> str:

@@ -4,11 +4,11 @@ Both take the same module-level functions of ``services.regress.worker`` and han
 ``result()``; ``wait_any`` blocks until at least one of them is done. Neither holds any physics.
 """
 
-import multiprocessing
 import os
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, wait
 
 from millsim.errors import MillsimError
+from services.procs import spawn_pool
 
 DASK_CONNECT_TIMEOUT_S = 10
 
@@ -20,7 +20,7 @@ class LocalPool:
         if workers is not None and workers < 1:
             raise MillsimError(f"workers: {workers} must be at least 1")
         self.workers = workers or os.cpu_count() or 1
-        self._pool = ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("spawn"))
+        self._pool = spawn_pool(self.workers)
 
     def describe(self) -> str:
         return f"local process pool, {self.workers} worker{'s' if self.workers != 1 else ''}"
