@@ -155,7 +155,10 @@ def run(args) -> dict:
     import numpy as np
 
     from services.bus.zenoh_bus import ZenohBus
-    from services.live import CoilPlan, LiveConfig, LiveMill, design_coil, tune_for_real_time
+    from services.live.coils import CoilPlan, design_coil
+    from services.live.config import LiveConfig
+    from services.live.mill import LiveMill
+    from services.live.pacing import tune_for_real_time
     from services.schedule_store import ScheduleStore
     from services.settings import SCHEDULES_DIR
 

@@ -13,7 +13,10 @@ import logging
 
 from services.bus.zenoh_bus import ZenohBus
 from services.jobs import RunQueue
-from services.live import CoilPlan, DesignPool, LiveConfig, LiveMill, design_coil, tune_for_real_time
+from services.live.coils import CoilPlan, DesignPool, design_coil
+from services.live.config import LiveConfig
+from services.live.mill import LiveMill
+from services.live.pacing import tune_for_real_time
 from services.schedule_store import ScheduleStore, StoredSchedule
 from services.settings import LIVE_CONTROL_PERIOD_S, Settings, SettingsError
 

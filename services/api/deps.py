@@ -6,7 +6,7 @@ from typing import Annotated
 from fastapi import Depends, HTTPException, Request, status
 
 from services.jobs import RunQueue
-from services.live import LiveMill
+from services.live.mill import LiveMill
 from services.runtime import Runtime
 from services.schedule_store import ScheduleStore
 from services.settings import Settings

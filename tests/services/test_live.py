@@ -16,7 +16,10 @@ from mcap.reader import make_reader
 from services.archive.reader import archive_info, iter_messages
 from services.bus import keys
 from services.bus.zenoh_bus import ZenohBus, build_config
-from services.live import CoilPlan, LiveConfig, LiveMill, design_coil, prune_archives
+from services.live.coils import CoilPlan, design_coil
+from services.live.config import LiveConfig
+from services.live.mill import LiveMill
+from services.live.segments import prune_archives
 from services.schedule_store import ScheduleStore
 from services.settings import SCHEDULES_DIR
 

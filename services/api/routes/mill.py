@@ -16,7 +16,7 @@ from services.api.schemas import (
     SetpointPublic,
     SetpointUpdate,
 )
-from services.live import CoilPlan
+from services.live.coils import CoilPlan
 
 router = APIRouter(prefix="/mill", tags=["mill"])
 

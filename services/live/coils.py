@@ -1,0 +1,113 @@
+"""Coils: what a coil change asks for (``CoilPlan``), its trim and controllers (``CoilDesign``, designed in
+the ``DesignPool``'s process), and a coil on the mill (``Coil``)."""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import logging
+import threading
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+from millsim.control.base import LooperController, check_controller_name
+from millsim.errors import MillsimError, ScheduleError
+from millsim.params import MillParams
+from millsim.runner import design_looper
+from millsim.schedule import Schedule, to_params
+from services.procs import ignore_interrupts, spawn_pool
+from services.telemetry import TelemetryKeys
+
+_log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class CoilPlan:
+    """What a coil change asks for: a validated schedule and the controller of each looper."""
+
+    schedule: Schedule
+    schedule_id: str
+    document: dict
+    controller: str = "ismc-hinf"
+    loopers: dict[int, str] = field(default_factory=dict)  # overrides of ``controller`` by looper number
+
+    def controller_for(self, number: int) -> str:
+        return self.loopers.get(number, self.controller)
+
+
+@dataclass(frozen=True)
+class CoilDesign:
+    """A plan with its trimmed SI parameters and one synthesised controller per looper."""
+
+    plan: CoilPlan
+    params: MillParams
+    controllers: tuple[LooperController, ...]
+
+
+@dataclass
+class Coil:
+    """A coil on the mill: its number, design and the telemetry keys of its layout."""
+
+    number: int
+    design: CoilDesign
+    started_utc: str
+    tkeys: TelemetryKeys
+    next_sample: int = 0  # index of the telemetry sample the telemetry thread expects next
+
+
+def check_plan(plan: CoilPlan) -> None:
+    """Refuse, before any synthesis, controller names or looper numbers the plan's mill cannot take."""
+    check_controller_name(plan.controller)
+    n_loopers = len(plan.schedule.loopers)
+    for number, name in plan.loopers.items():
+        if not 1 <= number <= n_loopers:
+            raise ScheduleError(f"loopers.{number}: not a looper of schedule {plan.schedule.name} (1..{n_loopers})")
+        check_controller_name(name)
+
+
+def design_coil(plan: CoilPlan) -> CoilDesign:
+    """Trim the schedule and synthesise every looper's controller (runs in the design process)."""
+    p = to_params(plan.schedule)
+    controllers = tuple(design_looper(p, n, plan.controller_for(n)) for n in p.looper_numbers)
+    return CoilDesign(plan, p, controllers)
+
+
+def _warm_up() -> None:
+    """The design process's initializer; unpickling it imports this module, and with it the synthesis stack."""
+    ignore_interrupts()
+
+
+class DesignPool:
+    """One design process (spawned, so no thread of the server is forked); replaced if it dies."""
+
+    def __init__(self, max_workers: int = 1):
+        self._max_workers = max_workers
+        self._lock = threading.Lock()
+        self._executor = self._new()
+
+    def _new(self) -> cf.ProcessPoolExecutor:
+        executor = spawn_pool(self._max_workers, initializer=_warm_up)
+        self.warm = executor.submit(_warm_up)  # start the process now, not at the first coil change
+        return executor
+
+    def submit(self, fn: Callable, *args) -> cf.Future:
+        with self._lock:
+            try:
+                return self._executor.submit(fn, *args)
+            except cf.process.BrokenProcessPool:
+                _log.warning("design process died; starting a new one")
+                self._executor.shutdown(wait=False)
+                self._executor = self._new()
+                return self._executor.submit(fn, *args)
+
+    def shutdown(self) -> None:
+        with self._lock:
+            self._executor.shutdown(wait=True, cancel_futures=True)
+
+
+def failure_reason(exc: BaseException) -> str:
+    """Why a design in the design process failed, in one line for an ``input_refused`` event."""
+    if isinstance(exc, MillsimError):
+        return str(exc)
+    if isinstance(exc, cf.CancelledError):
+        return "cancelled (the server is stopping)"
+    return f"{type(exc).__name__}: {exc}"

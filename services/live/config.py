@@ -1,0 +1,34 @@
+"""How the live mill paces, samples and archives."""
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from services.bus import keys
+
+LAG_WINDOW = 12_000  # blocks in the lag percentiles: the last minute at 5 ms blocks
+OUTBOX_SIZE = 2000  # telemetry blocks and events waiting for the telemetry thread
+
+
+@dataclass(frozen=True)
+class LiveConfig:
+    """How the live mill paces, samples and archives."""
+
+    mill: str = keys.DEFAULT_MILL
+    period_s: float = 1e-3
+    block_periods: int = 5
+    record_every: int = 10  # control periods per telemetry sample
+    archive_dir: Path | None = None  # None: no live archive
+    archive_every: int = 1  # telemetry samples per archived sample
+    archive_segment_s: float = 900.0  # simulated seconds per live archive file: a coil may roll for weeks
+    archive_keep_bytes: int = 10 * 2**30  # the live archives' total; the oldest files go first
+    outbox_size: int = OUTBOX_SIZE
+    lag_window: int = LAG_WINDOW  # blocks kept for the lag percentiles
+
+    @property
+    def telemetry_rate_hz(self) -> float:
+        return 1.0 / (self.period_s * self.record_every)
+
+    @property
+    def periods_per_block(self) -> int:
+        """Control periods per block: at least one telemetry sample each, so no block is empty."""
+        return max(self.block_periods, self.record_every)
