@@ -12,11 +12,11 @@ import concurrent.futures as cf
 import logging
 
 from services.bus.zenoh_bus import ZenohBus
-from services.jobs import RunQueue
 from services.live.coils import CoilPlan, DesignPool, design_coil
 from services.live.config import LiveConfig
 from services.live.mill import LiveMill
 from services.live.pacing import tune_for_real_time
+from services.runs.queue import RunQueue
 from services.schedule_store import ScheduleStore, StoredSchedule
 from services.settings import LIVE_CONTROL_PERIOD_S, Settings, SettingsError
 

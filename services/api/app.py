@@ -14,8 +14,8 @@ from fastapi.responses import JSONResponse
 
 from millsim.errors import MillsimError
 from services.api.routes import mill, runs, schedules
-from services.jobs import QueueFull, UnknownRun
 from services.live.mill import MillBusy
+from services.runs.queue import QueueFull, UnknownRun
 from services.runtime import Runtime
 from services.schedule_store import UnknownSchedule
 from services.settings import Settings

@@ -5,8 +5,8 @@ from typing import Annotated
 
 from fastapi import Depends, HTTPException, Request, status
 
-from services.jobs import RunQueue
 from services.live.mill import LiveMill
+from services.runs.queue import RunQueue
 from services.runtime import Runtime
 from services.schedule_store import ScheduleStore
 from services.settings import Settings

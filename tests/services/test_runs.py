@@ -11,7 +11,8 @@ import yaml
 from mcap.reader import make_reader
 
 from services.bus import keys
-from services.jobs import RunQueue, prepare_run
+from services.runs.queue import RunQueue
+from services.runs.requests import prepare_run
 from services.schedule_store import ScheduleStore
 
 pytestmark = [pytest.mark.service, pytest.mark.timeout(180)]

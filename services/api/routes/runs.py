@@ -10,7 +10,8 @@ from fastapi.responses import FileResponse, StreamingResponse
 
 from services.api.deps import JobsDep, Mutating, SettingsDep, StoreDep
 from services.api.schemas import Problem, RunCreate, RunPublic
-from services.jobs import FINISHED, UnknownRun, prepare_run
+from services.runs.queue import FINISHED, UnknownRun
+from services.runs.requests import prepare_run
 
 router = APIRouter(prefix="/runs", tags=["runs"])
 
