@@ -8,7 +8,6 @@ import os
 import re
 import threading
 from dataclasses import dataclass
-from datetime import UTC, datetime
 from pathlib import Path
 
 import yaml
@@ -16,6 +15,7 @@ import yaml
 from millsim.errors import MillsimError, ScheduleError
 from millsim.schedule import Schedule, parse_schedule, schedule_hash
 from services.settings import SCHEDULES_DIR
+from services.timestamps import utc_now
 
 _log = logging.getLogger(__name__)
 
@@ -78,7 +78,7 @@ class ScheduleStore:
             if existing is not None:
                 return existing
             item = StoredSchedule(
-                schedule_id, schedule.name, schedule.description, created_utc or _utc_now(), document, schedule
+                schedule_id, schedule.name, schedule.description, created_utc or utc_now(), document, schedule
             )
             self._items[schedule_id] = item
         self._persist(item)
@@ -134,7 +134,3 @@ class ScheduleStore:
     def resolve_for_run(self, ref: str):
         item = self.resolve(ref)
         return item.schedule, item.document, item.id
-
-
-def _utc_now() -> str:
-    return datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%S.%fZ")

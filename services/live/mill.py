@@ -9,7 +9,6 @@ import queue
 import threading
 import time
 from dataclasses import dataclass, replace
-from datetime import UTC, datetime
 
 import numpy as np
 
@@ -25,6 +24,7 @@ from services.live.outbox import Outbox, Publisher
 from services.live.pacing import LagStats
 from services.live.state import Snapshot, coil_state, telemetry_counts
 from services.telemetry import TelemetryKeys, stand_numbers
+from services.timestamps import utc_now
 
 _log = logging.getLogger(__name__)
 
@@ -96,7 +96,11 @@ class LiveMill:
                 raise MillBusy(
                     f"schedule: coil {self._pending_coil['name']} is still synthesizing; try again when it is rolling"
                 )
-            self._pending_coil = {"schedule_id": plan.schedule_id, "name": plan.schedule.name, "since_utc": _utc_now()}
+            self._pending_coil = {
+                "schedule_id": plan.schedule_id,
+                "name": plan.schedule.name,
+                "since_utc": utc_now("seconds"),
+            }
             pending = dict(self._pending_coil)
         future = self._designer.submit(design_coil, plan)
         future.add_done_callback(lambda f: self._coil_designed(f, plan))
@@ -138,7 +142,7 @@ class LiveMill:
         coil = Coil(
             self._coils,
             design,
-            _utc_now(),
+            utc_now("seconds"),
             TelemetryKeys(self.config.mill, p.looper_numbers, stand_numbers(p), self._seq),
         )
         self._sim, self._coil = sim, coil
@@ -395,7 +399,3 @@ class LiveMill:
             "last_error": self.last_error,
             **coil_state(snap),
         }
-
-
-def _utc_now() -> str:
-    return datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%SZ")

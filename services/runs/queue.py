@@ -12,7 +12,6 @@ import re
 import secrets
 import threading
 from dataclasses import asdict, dataclass, field
-from datetime import UTC, datetime
 from pathlib import Path
 
 from millsim.errors import MillsimError
@@ -22,6 +21,7 @@ from services.procs import SPAWN, spawn_pool
 from services.runs.requests import PreparedRun
 from services.runs.spec import RunOutcome, RunSpec
 from services.runs.worker import execute_run, init_worker, ping
+from services.timestamps import utc_now
 
 _log = logging.getLogger(__name__)
 
@@ -133,7 +133,7 @@ class RunQueue:
             record = RunRecord(
                 id=secrets.token_hex(8),
                 status="queued",
-                created_utc=_utc_now(),
+                created_utc=utc_now(),
                 scenario=prepared.scenario.name,
                 request=prepared.request(),
             )
@@ -247,7 +247,7 @@ class RunQueue:
 
     def _finish(self, record: RunRecord, outcome: RunOutcome) -> None:
         record.status, record.message = outcome.status, outcome.message
-        record.finished_utc = _utc_now()
+        record.finished_utc = utc_now()
         if outcome.status == "done":
             record.kpis, record.channels, record.progress = outcome.kpis, outcome.channels, 1.0
             self._mean_wall_s = 0.8 * self._mean_wall_s + 0.2 * outcome.wall_s
@@ -278,7 +278,7 @@ class RunQueue:
                 if record is None or record.status in FINISHED:
                     continue
                 if record.status == "queued":
-                    record.status, record.started_utc = "running", _utc_now()
+                    record.status, record.started_utc = "running", utc_now()
                     self._persist(record)
                 record.progress = fraction
                 record.version += 1
@@ -336,7 +336,3 @@ class RunQueue:
 
 def _copy(record: RunRecord) -> RunRecord:
     return RunRecord(**asdict(record))
-
-
-def _utc_now() -> str:
-    return datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%S.%fZ")
