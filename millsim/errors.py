@@ -23,3 +23,7 @@ class SynthesisError(MillsimError):
 
 class SetpointError(MillsimError):
     """A looper setpoint outside its admissible range."""
+
+
+class UnknownLooper(MillsimError):
+    """A looper number the mill (or segment) does not have."""

@@ -9,6 +9,8 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from millsim.errors import UnknownLooper
+
 GRAVITY_M_S2 = 9.8  # the paper's Table 2 value
 
 
@@ -81,6 +83,14 @@ class MillParams:
     @property
     def looper_numbers(self) -> tuple[int, ...]:
         return tuple(range(self.first_looper, self.first_looper + self.n_loopers))
+
+    def looper_index(self, number: int, field: str = "looper") -> int:
+        """Index of looper ``number`` in the per-looper arrays; ``UnknownLooper`` naming ``field`` if this mill
+        has no such looper."""
+        numbers = self.looper_numbers
+        if number not in numbers:
+            raise UnknownLooper(f"{field}: {number} is not a looper of this mill ({numbers[0]}..{numbers[-1]})")
+        return number - self.first_looper
 
     def with_loopers(self, **changes) -> "MillParams":
         """A copy with some looper arrays replaced (setpoint changes, for instance)."""

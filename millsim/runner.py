@@ -54,8 +54,8 @@ def check_events(scenario: Scenario, p: MillParams, coil_schedules: Mapping[str,
     for i, ev in sorted(enumerate(scenario.events), key=lambda item: item[1].time_s):
         try:
             number = getattr(ev, "looper", None)
-            if number is not None and number not in p.looper_numbers:
-                raise ScenarioError(f"looper {number} is not a looper of this mill")
+            if number is not None:
+                p.looper_index(number)
             if ev.kind == "setpoint":
                 apply_setpoint(p, ev.looper, _opt(ev.theta_deg, DEG), _opt(ev.sigma_mpa, MPA))
             if ev.kind == "controller":

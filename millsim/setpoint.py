@@ -16,11 +16,7 @@ def apply_setpoint(
     p: MillParams, number: int, theta_rad: float | None = None, sigma_pa: float | None = None
 ) -> MillParams:
     """Params with looper ``number``'s references changed, or a one-line SetpointError naming the field."""
-    if number not in p.looper_numbers:
-        raise SetpointError(
-            f"looper: {number} is not a looper of this mill ({p.looper_numbers[0]}..{p.looper_numbers[-1]})"
-        )
-    j = number - p.first_looper
+    j = p.looper_index(number)
     lp = p.loopers
     theta = lp.theta_ref_rad.copy()
     sigma = lp.sigma_ref_pa.copy()

@@ -69,14 +69,8 @@ def _targets(index: int, dist: Disturbance, p: MillParams) -> list[int]:
                     f"disturbances.{index}.stands: {name} is not a stand of this mill ({', '.join(names)})"
                 )
         return [names.index(n) for n in chosen]
-    numbers = list(p.looper_numbers)
-    chosen = numbers if dist.loopers == "all" else dist.loopers
-    for number in chosen:
-        if number not in numbers:
-            raise ScenarioError(
-                f"disturbances.{index}.loopers: {number} is not a looper of this mill ({numbers[0]}..{numbers[-1]})"
-            )
-    return [numbers.index(n) for n in chosen]
+    numbers = p.looper_numbers if dist.loopers == "all" else dist.loopers or ()
+    return [p.looper_index(n, f"disturbances.{index}.loopers") for n in numbers]
 
 
 def _column(layout: Layout, channel: str, target: int) -> int:

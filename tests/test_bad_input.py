@@ -125,3 +125,45 @@ def test_unreadable_schedule_file_is_one_line(tmp_path):
 def test_errors_share_one_family():
     with pytest.raises(MillsimError):
         parse_schedule(_mutated(_drop_width))
+
+
+def test_an_unknown_looper_is_refused_with_the_same_line_by_every_door(paper_params):
+    from millsim.errors import UnknownLooper
+    from millsim.physics.trim import isolated_looper, trim_mill
+    from millsim.runner import check_events, design_looper
+    from millsim.scenario import parse_scenario
+    from millsim.setpoint import apply_setpoint
+    from millsim.signals import DisturbanceTable
+    from millsim.sim.engine import Simulation
+
+    line = "looper: 9 is not a looper of this mill (1..6)"
+    scenario = parse_scenario(
+        {
+            "name": "x",
+            "schedule": "paper-table2.yaml",
+            "duration_s": 1.0,
+            "controllers": ["hinf"],
+            "events": [{"kind": "setpoint", "time_s": 0.5, "looper": 9, "theta_deg": 21}],
+            "disturbances": [
+                {"channel": "w_xi_cm_s", "loopers": [9], "start_s": 0.2, "signal": {"kind": "constant", "value": 1}}
+            ],
+        }
+    )
+    doors = {
+        "setpoint": lambda: apply_setpoint(paper_params, 9, theta_rad=0.35),
+        "segment": lambda: isolated_looper(paper_params, 9),
+    }
+    for door, call in doors.items():
+        with pytest.raises(UnknownLooper) as exc:
+            call()
+        assert str(exc.value) == line, door
+    with pytest.raises(
+        MillsimError, match=r"^events\.0 \(setpoint\): looper: 9 is not a looper of this mill \(1\.\.6\)$"
+    ):
+        check_events(scenario, paper_params)
+    with pytest.raises(UnknownLooper, match=r"^disturbances\.0\.loopers: 9 is not a looper of this mill \(1\.\.6\)$"):
+        DisturbanceTable(scenario, paper_params, trim_mill(paper_params), 0)
+    # a segment names its own loopers, not the mill's first ones
+    segment = Simulation(isolated_looper(paper_params, 4), [design_looper(paper_params, 4, "hinf")])
+    with pytest.raises(UnknownLooper, match=r"^looper: 5 is not a looper of this mill \(4\.\.4\)$"):
+        segment.switch_controller(5, segment.controllers[0])

@@ -88,9 +88,7 @@ def isolated_looper(p: MillParams, number: int) -> MillParams:
     Section 2.2 holds sigma_{i-1}, sigma_{i+1} and V_R^{i+1} invariant: here they are the segment's
     boundary tensions (the neighbours' references) and its master stand, whose speed is the mill's trim.
     """
-    if number not in p.looper_numbers:
-        raise ScheduleError(f"looper: {number} is not a looper of this mill (1..{p.n_loopers})")
-    j = number - p.first_looper
+    j = p.looper_index(number)
     op = trim_mill(p)
     lp, st = p.loopers, p.stands
     tensions = np.concatenate(([p.entry_tension_pa], lp.sigma_ref_pa, [p.exit_tension_pa]))

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from millsim.control.base import LooperController
-from millsim.errors import MillsimError, ScenarioError, SetpointError
+from millsim.errors import MillsimError, ScenarioError
 from millsim.params import MillParams, entry_thickness_per_stand
 from millsim.physics.mill import layout_of
 from millsim.physics.trim import OperatingPoint, trim_mill
@@ -320,12 +320,7 @@ class Simulation:
     # --- events -------------------------------------------------------------------------------------
 
     def looper_index(self, number: int) -> int:
-        if number not in self.params.looper_numbers:
-            raise SetpointError(
-                f"looper: {number} is not a looper of this mill "
-                f"({self.params.looper_numbers[0]}..{self.params.looper_numbers[-1]})"
-            )
-        return number - self.params.first_looper
+        return self.params.looper_index(number)
 
     def set_setpoint(self, number: int, theta_rad: float | None = None, sigma_pa: float | None = None) -> None:
         """New references for one looper; the feedforward torques and stand speeds follow the new trim."""

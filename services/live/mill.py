@@ -227,11 +227,7 @@ class LiveMill:
         """Synthesise controller ``name`` for looper ``number`` off the loop; switch bumplessly when ready."""
         check_controller_name(name)
         snap = self._require_snapshot()
-        if number not in snap.params.looper_numbers:
-            raise SetpointError(
-                f"looper: {number} is not a looper of this mill "
-                f"({snap.params.looper_numbers[0]}..{snap.params.looper_numbers[-1]})"
-            )
+        snap.params.looper_index(number)
         with self._lock:
             if number in self._pending_controllers:
                 raise MillBusy(
@@ -284,9 +280,9 @@ class LiveMill:
             summary=controller.summary(),
         )
 
-    def looper_numbers(self) -> tuple[int, ...]:
-        """Numbers of the loopers of the coil rolling now."""
-        return self._require_snapshot().params.looper_numbers
+    def check_looper(self, number: int) -> None:
+        """Refuse a looper number the coil rolling now does not have (``UnknownLooper``), or ``MillBusy``."""
+        self._require_snapshot().params.looper_index(number)
 
     def _require_snapshot(self) -> Snapshot:
         snap = self._snapshot

@@ -152,7 +152,9 @@ def test_invalid_setpoints_are_refused_with_the_reason_and_change_nothing(
     assert client.put("/mill/loopers/3/setpoint", json={"theta": 20}).json()["detail"] == (
         "theta: Extra inputs are not permitted"
     )
-    assert client.put("/mill/loopers/9/setpoint", json={"theta_deg": 20}).status_code == 404
+    unknown = client.put("/mill/loopers/9/setpoint", json={"theta_deg": 20})
+    assert unknown.status_code == 404
+    assert unknown.json()["detail"] == "looper: 9 is not a looper of this mill (1..6)"
 
     publisher = publisher_for(wait_for, zenoh_session, keys.looper_setpoint(3, mill))
     publisher.put(json.dumps({"theta_deg": 60.0}))

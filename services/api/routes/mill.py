@@ -5,6 +5,7 @@ import asyncio
 from fastapi import APIRouter, HTTPException, status
 from fastapi.concurrency import run_in_threadpool
 
+from millsim.errors import UnknownLooper
 from services.api.deps import MillDep, Mutating, StoreDep
 from services.api.schemas import (
     CoilAccepted,
@@ -80,8 +81,8 @@ async def put_schedule(body: CoilChange, mill: MillDep, store: StoreDep):
 
 
 def _check_looper(mill, n: int) -> None:
-    numbers = mill.looper_numbers()
-    if n not in numbers:
-        raise HTTPException(
-            status.HTTP_404_NOT_FOUND, f"looper: {n} is not a looper of this mill ({numbers[0]}..{numbers[-1]})"
-        )
+    """404 for a looper the path names and the mill lacks (a body naming one is 422, as any other field)."""
+    try:
+        mill.check_looper(n)
+    except UnknownLooper as exc:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, str(exc)) from None
