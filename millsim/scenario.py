@@ -8,10 +8,11 @@ faults. Noise is seeded per channel from the scenario seed, so a run is reproduc
 from pathlib import Path
 from typing import Annotated, Literal
 
-import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
+from millsim.documents import read_yaml
 from millsim.errors import ScenarioError
+from millsim.schedule import load_schedule
 from millsim.validation import describe_validation_error
 
 Positive = Annotated[float, Field(gt=0)]
@@ -215,21 +216,12 @@ def parse_scenario(doc) -> Scenario:
 
 
 def load_scenario(path: str | Path) -> Scenario:
-    path = Path(path)
-    try:
-        doc = yaml.safe_load(path.read_text())
-    except OSError as exc:
-        raise ScenarioError(f"scenario {path}: cannot read: {exc.strerror}") from None
-    except yaml.YAMLError as exc:
-        raise ScenarioError(f"scenario {path}: not valid YAML: {str(exc).splitlines()[0]}") from None
-    return parse_scenario(doc)
+    return parse_scenario(read_yaml(path, "scenario", ScenarioError))
 
 
 def load_coil_schedules(scenario: Scenario, scenario_path: Path | None, schedules_dir: Path | None = None) -> dict:
     """The schedules of the scenario's coil-change events by name, each looked up where the scenario's own
     schedule would be (``resolve_schedule_path``)."""
-    from millsim.schedule import load_schedule
-
     return {
         name: load_schedule(
             resolve_schedule_path(scenario.model_copy(update={"schedule": name}), scenario_path, schedules_dir)

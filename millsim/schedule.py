@@ -12,9 +12,9 @@ from pathlib import Path
 from typing import Annotated, Any
 
 import numpy as np
-import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
+from millsim.documents import read_yaml
 from millsim.errors import ScheduleError
 from millsim.params import LooperParams, MillParams, StandParams, StripParams
 from millsim.physics.flow_stress import pass_resistance_pa
@@ -156,14 +156,7 @@ def parse_schedule(doc: Any) -> Schedule:
 
 def load_schedule(path: str | Path) -> Schedule:
     """Read and validate a schedule file."""
-    path = Path(path)
-    try:
-        doc = yaml.safe_load(path.read_text())
-    except OSError as exc:
-        raise ScheduleError(f"schedule {path}: cannot read: {exc.strerror}") from None
-    except yaml.YAMLError as exc:
-        raise ScheduleError(f"schedule {path}: not valid YAML: {str(exc).splitlines()[0]}") from None
-    return parse_schedule(doc)
+    return parse_schedule(read_yaml(path, "schedule", ScheduleError))
 
 
 def schedule_hash(schedule: Schedule) -> str:

@@ -10,8 +10,7 @@ import threading
 from dataclasses import dataclass
 from pathlib import Path
 
-import yaml
-
+from millsim.documents import read_yaml
 from millsim.errors import MillsimError, ScheduleError
 from millsim.schedule import Schedule, parse_schedule, schedule_hash
 from services.settings import SCHEDULES_DIR
@@ -94,12 +93,7 @@ class ScheduleStore:
             os.replace(tmp, path)
 
     def add_file(self, path: Path) -> StoredSchedule:
-        try:
-            document = yaml.safe_load(Path(path).read_text())
-        except OSError as exc:
-            raise ScheduleError(f"schedule {path}: cannot read: {exc.strerror}") from None
-        except yaml.YAMLError as exc:
-            raise ScheduleError(f"schedule {path}: not valid YAML: {str(exc).splitlines()[0]}") from None
+        document = read_yaml(path, "schedule", ScheduleError)
         try:
             return self.add(document)
         except MillsimError as exc:

@@ -2,10 +2,10 @@
 
 import json
 
-import yaml
 from fastapi import APIRouter, Request, Response, status
 from fastapi.concurrency import run_in_threadpool
 
+from millsim.documents import parse_yaml
 from millsim.errors import ScheduleError
 from services.api.deps import Mutating, StoreDep
 from services.api.schemas import Problem, ScheduleDetail, SchedulePublic
@@ -29,15 +29,13 @@ def parse_document(body: bytes, content_type: str) -> dict:
     """The schedule document of a request body: YAML when the content type says so, JSON otherwise."""
     try:
         if "yaml" in content_type:
-            document = yaml.safe_load(body.decode("utf-8"))
+            document = parse_yaml(body.decode("utf-8"), "body", ScheduleError)
         else:
             document = json.loads(body, parse_constant=_refuse_constant)
     except UnicodeDecodeError:
         raise ScheduleError("body: not UTF-8 text") from None
     except json.JSONDecodeError as exc:
         raise ScheduleError(f"body: not valid JSON: {exc.msg} at char {exc.pos}") from None
-    except yaml.YAMLError as exc:
-        raise ScheduleError(f"body: not valid YAML: {str(exc).splitlines()[0]}") from None
     if not isinstance(document, dict):
         raise ScheduleError("schedule: expected a mapping at the top level")
     return document
