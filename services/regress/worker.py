@@ -19,6 +19,7 @@ import numpy as np
 from millsim.control.base import ControllerOptions
 from millsim.errors import MillsimError
 from millsim.kpi import run_kpis
+from millsim.physics.flow_stress import PLANE_STRAIN_FACTOR
 from millsim.runner import build_mill, design_looper, run_scenario
 from millsim.scenario import Scenario
 from millsim.schedule import Schedule
@@ -27,9 +28,9 @@ from millsim.units import DEG, MPA
 from services.regress.results import CaseResult, DesignOutcome, Traces
 
 MAX_TRACE_POINTS = 800
-# Deformation resistance is about 1.155 x the flow stress (schedules' `sources`); a strip pulled to its
-# flow stress between two stands necks and tears.
-FLOW_STRESS_PER_RESISTANCE = 1 / 1.155
+# A strip pulled to its flow stress between two stands necks and tears; the deformation resistance K is
+# the plane-strain flow stress, so the flow stress is K / (2 / sqrt 3).
+FLOW_STRESS_PER_RESISTANCE = 1 / PLANE_STRAIN_FACTOR
 
 
 @dataclass(frozen=True)
