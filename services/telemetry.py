@@ -13,8 +13,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from millsim.params import MillParams
-from millsim.physics import slip
-from millsim.physics.mill import Layout
+from millsim.physics.mill import Layout, stand_slips
 from millsim.sim.engine import Block
 from millsim.sim.result import SimResult
 from millsim.units import DEG, KNM, MM, MPA
@@ -52,7 +51,8 @@ class MillSamples:
     def from_block(cls, block: Block, sim_layout: Layout, p: MillParams, period_s: float) -> MillSamples:
         """The samples a ``Simulation.advance`` recorded, with no gauge or resistance disturbance."""
         x, u = block.x, block.u
-        exit_m = np.broadcast_to(p.stands.exit_thickness_m, (block.k.size, p.n_stands))
+        no_change = np.zeros((block.k.size, p.n_stands))  # the live mill has no gauge or resistance disturbance
+        exit_m = np.broadcast_to(p.stands.exit_thickness_m, no_change.shape)
         sigma = x[:, sim_layout.sigma]
         return cls(
             block.k,
@@ -69,7 +69,7 @@ class MillSamples:
             x[:, sim_layout.speed],
             u[:, sim_layout.speed_ref],
             exit_m,
-            forward_slips(p, sigma, exit_m, None),
+            forward_slips(p, sigma, no_change, no_change),
         )
 
     @classmethod
@@ -101,21 +101,13 @@ class MillSamples:
             r.speed_m_s[rows],
             r.speed_ref_m_s[rows],
             exit_m,
-            forward_slips(p, sigma, exit_m, delta_k_pa),
+            forward_slips(p, sigma, delta_h_m, delta_k_pa),
         )
 
 
-def forward_slips(p: MillParams, sigma_pa: np.ndarray, exit_m: np.ndarray, delta_k_pa: np.ndarray | None) -> np.ndarray:
-    """Forward slip of every stand at every sample (``millsim.physics.mill.stand_slips``, row-wise)."""
-    n = sigma_pa.shape[0]
-    entry_m = np.concatenate([np.full((n, 1), p.strip.entry_thickness_m), exit_m[:, :-1]], axis=1)
-    tensions = np.concatenate(
-        [np.full((n, 1), p.entry_tension_pa), sigma_pa, np.full((n, 1), p.exit_tension_pa)], axis=1
-    )
-    resistance = p.stands.deformation_resistance_pa + (0.0 if delta_k_pa is None else delta_k_pa)
-    return slip.forward_slip(
-        entry_m, exit_m, p.stands.work_roll_radius_m, resistance, tensions[:, 1:], tensions[:, :-1]
-    )
+def forward_slips(p: MillParams, sigma_pa: np.ndarray, delta_h_m: np.ndarray, delta_k_pa: np.ndarray) -> np.ndarray:
+    """Forward slip of every stand at every sample: ``millsim.physics.mill.stand_slips``, one row at a time."""
+    return np.array([stand_slips(s, p, dh, dk)[0] for s, dh, dk in zip(sigma_pa, delta_h_m, delta_k_pa)])
 
 
 class Message(NamedTuple):
