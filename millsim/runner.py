@@ -10,6 +10,7 @@ import numpy as np
 
 from millsim.control.base import ControllerOptions, LooperController, check_controller_name, design_controller
 from millsim.errors import MillsimError, ScenarioError
+from millsim.kpi import mean_kpis, run_kpis
 from millsim.params import MillParams
 from millsim.physics.linearize import looper_model
 from millsim.physics.trim import isolated_looper, trim_mill
@@ -205,28 +206,39 @@ def compare_controllers(
     options: ControllerOptions = DEFAULT_OPTIONS,
     keep_results: bool = False,
     coil_schedules: Mapping[str, Schedule] | None = None,
+    progress: Callable[[float], None] | None = None,
+    on_result: Callable[[ControllerSet, int, SimResult], None] | None = None,
 ) -> dict:
     """Every controller set of a scenario, KPIs averaged over its noise seeds: the ``simulate --json`` report.
 
     Peaks of a noisy run depend on the realisation; the mean over the listed seeds is what is compared.
+    ``progress(fraction)`` hears of the whole comparison as it runs; ``on_result(controller_set, seed,
+    result)`` of each run as soon as it ends (a batch run archives it there).
     """
-    report = {"scenario": scenario.name, "results": {}}
+    seeds = seeds_of(scenario)
+    controller_sets = scenario.controller_sets()
+    n_runs = len(controller_sets) * len(seeds)
+    report: dict = {"scenario": scenario.name, "results": {}}
     runs = {}
-    for cs in scenario.controller_sets():
-        results = [
-            run_scenario(scenario, schedule, cs, seed, options, coil_schedules=coil_schedules)
-            for seed in seeds_of(scenario)
-        ]
-        runs[cs.label] = results
-        report["results"][cs.label] = _mean_report(results, scenario.window_start_s(), seeds_of(scenario))
+    for i, controller_set in enumerate(controller_sets):
+        results = []
+        for k, seed in enumerate(seeds):
+            done = i * len(seeds) + k
+            run_progress = None if progress is None else lambda f, done=done: progress((done + f) / n_runs)
+            result = run_scenario(
+                scenario, schedule, controller_set, seed, options, progress=run_progress, coil_schedules=coil_schedules
+            )
+            if on_result is not None:
+                on_result(controller_set, seed, result)
+            results.append(result)
+        runs[controller_set.label] = results
+        report["results"][controller_set.label] = _mean_report(results, scenario.window_start_s(), seeds)
     if keep_results:
         report["_runs"] = runs
     return report
 
 
 def _mean_report(results: list[SimResult], window_start_s: float, seeds: list[int]) -> dict:
-    from millsim.kpi import mean_kpis, run_kpis
-
     failed = [r for r in results if not r.ok]
     entry = mean_kpis([run_kpis(r, window_start_s) for r in results])
     entry.update(

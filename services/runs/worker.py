@@ -13,13 +13,12 @@ from pathlib import Path
 import numpy as np
 
 from millsim.errors import MillsimError
-from millsim.kpi import mean_kpis, run_kpis
 from millsim.physics.trim import isolated_looper
-from millsim.runner import design_looper, run_scenario, seeds_of
+from millsim.runner import compare_controllers, design_looper
 from millsim.schedule import load_schedule, to_params
 from millsim.sim.engine import Simulation
 from services.archive.reader import archive_info
-from services.archive.writer import ArchiveError
+from services.archive.writer import ArchiveError, ArchiveWriter
 from services.procs import ignore_interrupts
 from services.runs.run_archive import archive_controllers, archive_result, open_run_archive
 from services.runs.spec import RunOutcome, RunSpec
@@ -107,40 +106,17 @@ def _abandon(writer, part: Path, outcome: RunOutcome) -> RunOutcome:
     return outcome
 
 
-def _run_variants(spec: RunSpec, writer) -> dict:
-    """``compare_controllers`` with progress, cancellation and the archive: one entry per controller set."""
-    scenario = spec.scenario
-    seeds = seeds_of(scenario)
-    n_variants = len(scenario.controller_sets()) * len(seeds)
-    report = {"scenario": scenario.name, "results": {}}
-    done = 0
-    for cs in scenario.controller_sets():
-        results = []
-        for seed in seeds:
-            # the simulation is most of a variant's time; archiving it is the rest
-            result = run_scenario(
-                scenario,
-                spec.schedule,
-                cs,
-                seed,
-                coil_schedules=spec.coil_schedules,
-                progress=lambda f, i=done: _report_progress(spec, (i + 0.8 * f) / n_variants),
-            )
-            archive_result(writer, spec, cs, seed, result)
-            done += 1
-            _report_progress(spec, done / n_variants)
-            results.append(result)
-        failed = [r for r in results if not r.ok]
-        entry = mean_kpis([run_kpis(r, scenario.window_start_s()) for r in results])
-        entry.update(
-            {
-                "seeds": seeds,
-                "status": failed[0].status if failed else "ok",
-                "message": failed[0].message if failed else "",
-            }
-        )
-        report["results"][cs.label] = entry
-        archive_controllers(writer, spec, cs)
+def _run_variants(spec: RunSpec, writer: ArchiveWriter) -> dict:
+    """``compare_controllers`` with progress and cancellation, each run archived as it ends."""
+    report = compare_controllers(
+        spec.scenario,
+        spec.schedule,
+        coil_schedules=spec.coil_schedules,
+        progress=lambda fraction: _report_progress(spec, fraction),
+        on_result=lambda controller_set, seed, result: archive_result(writer, spec, controller_set, seed, result),
+    )
+    for controller_set in spec.scenario.controller_sets():
+        archive_controllers(writer, spec, controller_set)
     return report
 
 
