@@ -110,19 +110,21 @@ def cases_of(entry: SuiteScenario, ismc_rho: float | None = None) -> list[Case]:
             scenario,
             entry.schedule,
             entry.coil_schedules,
-            cs,
+            controller_set,
             seed,
-            _options(scenario, cs, ismc_rho),
+            _options(scenario, controller_set, ismc_rho),
             keep_traces=seed == seeds[0],
         )
-        for cs in scenario.controller_sets()
+        for controller_set in scenario.controller_sets()
         for seed in seeds
     ]
 
 
-def _options(scenario: Scenario, cs: ControllerSet, ismc_rho: float | None) -> ControllerOptions:
+def _options(scenario: Scenario, controller_set: ControllerSet, ismc_rho: float | None) -> ControllerOptions:
     # rho only acts in ismc-hinf; other cases keep the default options, so their cached designs stay valid
-    names = {cs.default, *cs.loopers.values()} | {ev.controller for ev in scenario.events if ev.kind == "controller"}
+    names = {controller_set.default, *controller_set.loopers.values()} | {
+        ev.controller for ev in scenario.events if ev.kind == "controller"
+    }
     if ismc_rho is None or "ismc-hinf" not in names:
         return ControllerOptions()
     return replace(ControllerOptions(), rho=ismc_rho)

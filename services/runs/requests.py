@@ -45,10 +45,10 @@ def check_run(scenario, schedule, archive_rate_hz: float, max_run_sim_s: float, 
     """Refuse, before queuing, what the worker would only refuse later: one line naming the field."""
     p = build_mill(scenario, schedule)
     check_events(scenario, p, coil_schedules)
-    for i, cs in enumerate(scenario.controller_sets()):
+    for i, controller_set in enumerate(scenario.controller_sets()):
         for n in p.looper_numbers:
             try:
-                check_controller_name(cs.for_looper(n))
+                check_controller_name(controller_set.for_looper(n))
             except MillsimError as exc:
                 raise ScenarioError(f"controllers.{i}: {exc}") from None
     DisturbanceTable(scenario, p, trim_mill(p), scenario.seed)  # refuses targets this mill lacks

@@ -12,8 +12,10 @@ import numpy as np
 from millsim.errors import ScenarioError
 from millsim.physics.trim import trim_mill
 from millsim.runner import build_mill, design_loopers
+from millsim.scenario import ControllerSet
 from millsim.schedule import schedule_hash
 from millsim.signals import DisturbanceTable
+from millsim.sim.result import SimResult
 from services.archive.metadata import package_versions, schedule_yaml
 from services.archive.writer import ArchiveWriter
 from services.bus import keys
@@ -47,7 +49,7 @@ def open_run_archive(spec: RunSpec, path: Path) -> ArchiveWriter:
         "schedule": spec.schedule.name,
         "schedule_id": spec.schedule_id,
         "schedule_hash": schedule_hash(spec.schedule),
-        "controller_sets": json.dumps([cs.label for cs in scenario.controller_sets()]),
+        "controller_sets": json.dumps([controller_set.label for controller_set in scenario.controller_sets()]),
         "seed": json.dumps(scenario.seeds if scenario.seeds else scenario.seed),
         "archive_rate_hz": repr(spec.archive_rate_hz),
         "versions": json.dumps(package_versions()),
@@ -60,33 +62,35 @@ def open_run_archive(spec: RunSpec, path: Path) -> ArchiveWriter:
     )
 
 
-def archive_controllers(writer: ArchiveWriter, spec: RunSpec, cs) -> None:
+def archive_controllers(writer: ArchiveWriter, spec: RunSpec, controller_set: ControllerSet) -> None:
     """Gains and gamma of every looper's controller under this set (``LooperController.summary()``)."""
     p = build_mill(spec.scenario, spec.schedule)
-    controllers = design_loopers(p, cs)  # cache hits: run_scenario designed the same ones
+    controllers = design_loopers(p, controller_set)  # cache hits: run_scenario designed the same ones
     writer.add_metadata(
-        f"millsim.controllers.{cs.label}",
+        f"millsim.controllers.{controller_set.label}",
         {f"looper{n}": json.dumps(c.summary()) for n, c in zip(p.looper_numbers, controllers)},
     )
 
 
-def archive_result(writer: ArchiveWriter, spec: RunSpec, cs, seed: int, result) -> None:
+def archive_result(
+    writer: ArchiveWriter, spec: RunSpec, controller_set: ControllerSet, seed: int, result: SimResult
+) -> None:
     """One variant's telemetry at ``archive_rate_hz``, its events, and how it ended."""
     scenario = spec.scenario
     p = build_mill(scenario, spec.schedule)
-    mill = variant_mill(spec.mill, cs.label, seed)
+    mill = variant_mill(spec.mill, controller_set.label, seed)
     events_key = keys.events(mill)
     writer.write(
         events_key,
         "event",
         0,
-        {"t": 0.0, "kind": "schedule_loaded", "detail": spec.schedule.name, "controller_set": cs.label, "seed": seed},
+        {"t": 0.0, "kind": "schedule_loaded", "detail": spec.schedule.name, "controller_set": controller_set.label, "seed": seed},
     )
     stride = archive_stride(scenario, spec.archive_rate_hz)
     table = DisturbanceTable(scenario, p, trim_mill(p), seed)
     lay = table.layout
     tkeys = TelemetryKeys(mill, p.looper_numbers, stand_numbers(p))
-    controllers = [cs.for_looper(n) for n in p.looper_numbers]
+    controllers = [controller_set.for_looper(n) for n in p.looper_numbers]
     rows_all = np.arange(0, result.t_s.size, stride)
     for start in range(0, rows_all.size, ARCHIVE_CHUNK):
         rows = rows_all[start : start + ARCHIVE_CHUNK]
@@ -111,7 +115,7 @@ def archive_result(writer: ArchiveWriter, spec: RunSpec, cs, seed: int, result) 
         t_end = float(result.t_s[-1]) if result.t_s.size else 0.0
         writer.write(events_key, "event", round(t_end * 1e9), {"t": t_end, "kind": "fault", "detail": result.message})
     writer.add_metadata(
-        f"millsim.events.{cs.label}.seed{seed}",
+        f"millsim.events.{controller_set.label}.seed{seed}",
         {"events": json.dumps(result.events), "status": result.status, "message": result.message},
     )
 
