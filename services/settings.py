@@ -18,11 +18,11 @@ from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 
 from millsim.control.base import CONTROLLERS
 from millsim.errors import MillsimError
+from services.bus.zenoh_bus import DEFAULT_LISTEN
 
 SCHEDULES_DIR = Path(__file__).resolve().parent.parent / "schedules"
 SCENARIOS_DIR = SCHEDULES_DIR / "scenarios"
 LIVE_CONTROL_PERIOD_S = 1e-3  # the live mill samples its controllers at the paper's 1 kHz
-DEFAULT_LISTEN = ("tcp/127.0.0.1:7447",)
 
 
 class SettingsError(MillsimError):
@@ -57,7 +57,7 @@ class Settings(BaseSettings):
     host: str = "127.0.0.1"
     port: int = Field(8000, ge=0, le=65535)
     zenoh_mode: Literal["peer", "client", "router"] | None = None  # default: client with connect, else peer
-    zenoh_listen: Endpoints = None  # default: tcp/127.0.0.1:7447 for a peer, none for a client
+    zenoh_listen: Endpoints = None  # default: the bus's DEFAULT_LISTEN for a peer, none for a client
     zenoh_connect: Endpoints = None
     zenoh_config: Path | None = None
     mill: str = Field("hsm", pattern=r"^[A-Za-z0-9_\-]+$")
