@@ -160,7 +160,7 @@ def run(args) -> dict:
     from services.live.mill import LiveMill
     from services.live.pacing import tune_for_real_time
     from services.schedule_store import ScheduleStore
-    from services.settings import SCHEDULES_DIR
+    from services.shipped import SCHEDULES_DIR
 
     endpoint = free_endpoint()
     record_every = round(1000.0 / args.rate_hz)

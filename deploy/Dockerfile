@@ -18,13 +18,15 @@ WORKDIR /app
 # dependencies first, in their own layer: an empty package is enough for pip to resolve them
 COPY pyproject.toml README.md ./
 RUN mkdir millsim services && touch millsim/__init__.py services/__init__.py \
-    && pip install --no-compile -e . \
-    && rm -rf millsim services
-# editable, so the schedules/ folder stays next to the code, where the CLI's defaults look for it
+    && pip install --no-compile . && pip uninstall --yes millsim \
+    && rm -rf millsim services build millsim.egg-info
+# a plain (not editable) install: services/schedules links to schedules/, and the wheel carries them as
+# package data, where services/shipped.py looks for the shipped schedules, scenarios and baselines
 COPY millsim ./millsim
 COPY services ./services
 COPY schedules ./schedules
-RUN mkdir -p /var/cache/millsim/numba /var/lib/millsim/reports /var/lib/millsim/archives \
+RUN pip install --no-compile --no-deps . && rm -rf build millsim.egg-info \
+    && mkdir -p /var/cache/millsim/numba /var/lib/millsim/reports /var/lib/millsim/archives \
     && chown -R millsim:nogroup /var/cache/millsim /var/lib/millsim
 
 USER 10001:65534

@@ -3,11 +3,9 @@
 import argparse
 import json
 import sys
-from pathlib import Path
 
 from millsim.errors import MillsimError
-
-SCHEDULES_DIR = Path(__file__).resolve().parent.parent / "schedules"
+from services.shipped import BASELINES_DIR, SCENARIOS_DIR, schedule_file
 
 
 def _print_json(obj) -> None:
@@ -17,7 +15,7 @@ def _print_json(obj) -> None:
 def cmd_linearize(args) -> None:
     from services.analysis import linear_model_report
 
-    report = linear_model_report(args.schedule, args.looper, args.at)
+    report = linear_model_report(schedule_file(args.schedule), args.looper, args.at)
     if args.json:
         _print_json(report)
     else:
@@ -29,7 +27,7 @@ def cmd_linearize(args) -> None:
 def cmd_synth(args) -> None:
     from services.analysis import synthesis_report
 
-    report = synthesis_report(args.schedule, args.looper, args.at, args.controller)
+    report = synthesis_report(schedule_file(args.schedule), args.looper, args.at, args.controller)
     if args.json:
         _print_json(report)
     else:
@@ -58,7 +56,7 @@ def cmd_schedule_check(args) -> None:
     from services.analysis import trim_table_rows
     from services.tables import format_trim_table
 
-    name, rows, loopers = trim_table_rows(args.file)
+    name, rows, loopers = trim_table_rows(schedule_file(args.file))
     print(format_trim_table(name, rows, loopers))
 
 
@@ -121,7 +119,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("schedule", help="rolling schedule tools")
     ssub = p.add_subparsers(dest="schedule_command", required=True)
     c = ssub.add_parser("check", help="validate a schedule and print its trim")
-    c.add_argument("file")
+    c.add_argument("file", help="a schedule file, or the name of a shipped one (medium, thin.yaml, ...)")
     c.set_defaults(func=cmd_schedule_check)
 
     p = sub.add_parser("serve", help="live mill + REST + Zenoh (the main job)")
@@ -139,9 +137,9 @@ def build_parser() -> argparse.ArgumentParser:
     c.set_defaults(func=cmd_archive_export)
 
     p = sub.add_parser("regress", help="nightly plant-wide regression")
-    p.add_argument("dirs", nargs="*", default=[str(SCHEDULES_DIR / "scenarios")])
+    p.add_argument("dirs", nargs="*", default=[str(SCENARIOS_DIR)])
     p.add_argument("--report", default="reports/regress", metavar="DIR")
-    p.add_argument("--baselines", default=str(SCHEDULES_DIR / "baselines"), metavar="DIR")
+    p.add_argument("--baselines", default=str(BASELINES_DIR), metavar="DIR")
     p.add_argument("--update-baselines", action="store_true")
     p.add_argument("--dask", metavar="tcp://HOST:8786")
     p.add_argument("--workers", type=int)

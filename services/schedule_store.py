@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 import logging
 import os
-import re
 import threading
 from dataclasses import dataclass
 from pathlib import Path
@@ -13,12 +12,10 @@ from pathlib import Path
 from millsim.documents import read_yaml
 from millsim.errors import MillsimError, ScheduleError
 from millsim.schedule import Schedule, parse_schedule, schedule_hash
-from services.settings import SCHEDULES_DIR
+from services.shipped import SCHEDULES_DIR, find_schedule, schedule_names
 from services.timestamps import utc_now
 
 _log = logging.getLogger(__name__)
-
-SCHEDULE_FILE = re.compile(r"^[A-Za-z0-9_.\-]+$")
 
 
 class UnknownSchedule(MillsimError):
@@ -48,9 +45,8 @@ class StoredSchedule:
 class ScheduleStore:
     """Validated schedules by content id; kept as JSON under ``directory`` when given."""
 
-    def __init__(self, directory: Path | None, files_dir: Path = SCHEDULES_DIR):
+    def __init__(self, directory: Path | None):
         self.directory = directory
-        self.files_dir = files_dir
         self._lock = threading.Lock()
         self._items: dict[str, StoredSchedule] = {}
 
@@ -116,14 +112,13 @@ class ScheduleStore:
             item = self._items.get(ref)
         if item is not None:
             return item
-        names = sorted(p.name for p in self.files_dir.glob("*.yaml"))
-        name = ref if ref.endswith((".yaml", ".yml")) else f"{ref}.yaml"
-        if not SCHEDULE_FILE.fullmatch(ref or "") or name not in names:
+        path = find_schedule(ref)
+        if path is None:
             raise ScheduleError(
                 f"schedule: '{ref}' is neither a stored schedule id nor a file in "
-                f"{self.files_dir.name}/ ({', '.join(names)})"
+                f"{SCHEDULES_DIR.name}/ ({', '.join(schedule_names())})"
             )
-        return self.add_file(self.files_dir / name)
+        return self.add_file(path)
 
     def resolve_for_run(self, ref: str):
         item = self.resolve(ref)

@@ -19,9 +19,8 @@ from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 from millsim.control.base import CONTROLLERS
 from millsim.errors import MillsimError
 from services.bus.zenoh_bus import DEFAULT_LISTEN
+from services.shipped import DEFAULT_SCHEDULE
 
-SCHEDULES_DIR = Path(__file__).resolve().parent.parent / "schedules"
-SCENARIOS_DIR = SCHEDULES_DIR / "scenarios"
 LIVE_CONTROL_PERIOD_S = 1e-3  # the live mill samples its controllers at the paper's 1 kHz
 
 
@@ -61,7 +60,7 @@ class Settings(BaseSettings):
     zenoh_connect: Endpoints = None
     zenoh_config: Path | None = None
     mill: str = Field("hsm", pattern=r"^[A-Za-z0-9_\-]+$")
-    schedule: Path = SCHEDULES_DIR / "paper-table2.yaml"
+    schedule: Path = DEFAULT_SCHEDULE
     controller: str = "ismc-hinf"
     archive_dir: Path = Path("runs")
     live_archive: bool = True

@@ -19,10 +19,9 @@ from millsim.scenario import (
     resolve_schedule_path,
 )
 from millsim.schedule import Schedule, load_schedule
+from services.shipped import SCHEDULES_DIR
 
 SCENARIO_SUFFIXES = (".yaml", ".yml")
-# a scenario's schedule is looked up next to it, in the folder above, then among the shipped schedules
-SHIPPED_SCHEDULES = Path(__file__).resolve().parents[2] / "schedules"
 SAFE_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]*$")  # a scenario name is also its baseline's file name
 
 
@@ -85,14 +84,16 @@ def load_suite(dirs: list[str | Path]) -> list[SuiteScenario]:
 
 
 def load_entry(path: Path) -> SuiteScenario:
+    """A scenario file and its schedules, each looked up next to it, in the folder above, then among the shipped
+    schedules."""
     try:
         scenario = load_scenario(path)
         if not SAFE_NAME.match(scenario.name):
             raise MillsimError(
                 f"name: '{scenario.name}' must be letters, digits, '.', '_' or '-' (it names the baseline file)"
             )
-        schedule = load_schedule(resolve_schedule_path(scenario, path.resolve(), SHIPPED_SCHEDULES))
-        coils = load_coil_schedules(scenario, path.resolve(), SHIPPED_SCHEDULES)
+        schedule = load_schedule(resolve_schedule_path(scenario, path.resolve(), SCHEDULES_DIR))
+        coils = load_coil_schedules(scenario, path.resolve(), SCHEDULES_DIR)
     except MillsimError as exc:
         return SuiteScenario(path.stem, path, error=str(exc))
     return SuiteScenario(scenario.name, path, scenario, schedule, coils)

@@ -16,7 +16,7 @@ from millsim.runner import build_mill, check_events, seeds_of
 from millsim.scenario import load_scenario, parse_scenario
 from millsim.signals import DisturbanceTable
 from services.runs.run_archive import archive_stride
-from services.settings import SCENARIOS_DIR
+from services.shipped import SCENARIOS_DIR
 
 
 @dataclass(frozen=True)

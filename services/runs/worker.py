@@ -22,7 +22,7 @@ from services.archive.writer import ArchiveError, ArchiveWriter
 from services.procs import ignore_interrupts
 from services.runs.run_archive import archive_controllers, archive_result, open_run_archive
 from services.runs.spec import RunOutcome, RunSpec
-from services.settings import SCHEDULES_DIR
+from services.shipped import DEFAULT_SCHEDULE
 
 _log = logging.getLogger(__name__)
 
@@ -46,7 +46,7 @@ def init_worker(progress_queue, cancel_flags) -> None:
 def warm_kernel() -> None:
     """Load (or compile, on a fresh checkout) the simulation kernel before the first run needs it."""
     try:
-        p = to_params(load_schedule(SCHEDULES_DIR / "paper-table2.yaml"))
+        p = to_params(load_schedule(DEFAULT_SCHEDULE))
         sim = Simulation(isolated_looper(p, 4), [design_looper(p, 4, "hinf")])
         sim.advance(np.zeros((1, sim.layout.n_disturbances)))
     except MillsimError as exc:  # a slower first run, not a broken worker

@@ -6,7 +6,8 @@ import os
 import pytest
 import yaml
 
-from services.settings import SCHEDULES_DIR, SettingsError, load_settings
+from services.settings import SettingsError, load_settings
+from services.shipped import SCHEDULES_DIR
 
 pytestmark = [pytest.mark.service, pytest.mark.timeout(120)]
 

@@ -21,7 +21,7 @@ from services.live.config import LiveConfig
 from services.live.mill import LiveMill
 from services.live.segments import prune_archives
 from services.schedule_store import ScheduleStore
-from services.settings import SCHEDULES_DIR
+from services.shipped import SCHEDULES_DIR
 
 pytestmark = [pytest.mark.service, pytest.mark.timeout(120)]
 
