@@ -241,7 +241,9 @@ def test_coil_change_synthesizes_then_switches_and_archives_each_coil(live_serve
         poll_s=0.1,
     )
     assert state["schedule"]["name"] == "paper-table2-9mpa"
-    assert all(lp["sigma_ref_mpa"] == sigma_mpa and lp["controller"] == "hinf" for lp in state["loopers"])
+    # MPa -> Pa -> MPa is exact for most values, not all: the same tension to the last digits
+    assert all(lp["sigma_ref_mpa"] == pytest.approx(sigma_mpa, rel=1e-12) for lp in state["loopers"])
+    assert all(lp["controller"] == "hinf" for lp in state["loopers"])
     hit = wait_for(
         lambda: telemetry.first(
             keys.looper_telemetry(1, mill), lambda p: p["sigma_ref_mpa"] == pytest.approx(sigma_mpa)
