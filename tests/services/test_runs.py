@@ -10,10 +10,15 @@ import pytest
 import yaml
 from mcap.reader import make_reader
 
+from millsim.physics.trim import trim_mill
+from millsim.schedule import load_schedule, to_params
+from millsim.units import MM
+from services.archive.reader import archive_info, iter_messages
 from services.bus import keys
 from services.runs.queue import RunQueue
 from services.runs.requests import prepare_run
 from services.schedule_store import ScheduleStore
+from services.shipped import SCHEDULES_DIR
 
 pytestmark = [pytest.mark.service, pytest.mark.timeout(180)]
 
@@ -125,7 +130,7 @@ def test_named_scenario_with_overridden_controllers(client, wait_for):
     assert run["kpis"]["results"]["hinf"]["loopers"]["4"]["sigma_rms_mpa"] > 0
 
 
-def test_coil_change_run_continues_on_the_next_schedule(client, wait_for):
+def test_coil_change_run_continues_on_the_next_schedule(client, wait_for, tmp_path):
     scenario = {
         **short_scenario("coils", duration_s=1.0),
         "schedule": "thin.yaml",
@@ -136,7 +141,28 @@ def test_coil_change_run_continues_on_the_next_schedule(client, wait_for):
     assert response.status_code == 202, response.text
     run = wait_finished(wait_for, client, response.json()["id"])
     assert run["status"] == "done", run.get("error")
-    assert run["channels"][keys.looper_telemetry(3, "hsm.ismc-hinf.seed0")] == 10  # 1 s at 10 Hz, both coils
+    mill = "hsm.ismc-hinf.seed0"
+    assert run["channels"][keys.looper_telemetry(3, mill)] == 10  # 1 s at 10 Hz, both coils
+    path = tmp_path / "coils.mcap"
+    path.write_bytes(client.get(f"/runs/{run['id']}/archive").content)
+    f7 = {m.payload["t"]: m.payload for m in iter_messages(path, keys.stand_telemetry(7, mill))}
+    coils = {name: to_params(load_schedule(SCHEDULES_DIR / f"{name}.yaml")) for name in ("thin", "medium")}
+    # each coil's samples carry its own gauge, and a forward slip near its own trim (the strip is at its
+    # references; the tension disturbance acts at looper 3, far from F7)
+    for t, name in ((0.4, "thin"), (0.6, "medium")):
+        p = coils[name]
+        assert f7[t]["exit_thickness_mm"] == pytest.approx(p.stands.exit_thickness_m[6] / MM)
+        assert f7[t]["forward_slip"] == pytest.approx(trim_mill(p).forward_slip[6], abs=1e-4), (t, name)
+    info = archive_info(path)
+    gains = {
+        name: {n: json.loads(g)["K"] for n, g in info.metadata[record].items()}
+        for name, record in (
+            ("thin", "millsim.controllers.ismc-hinf"),
+            ("medium", "millsim.controllers.ismc-hinf.medium.yaml"),
+        )
+    }
+    assert set(gains["thin"]) == set(gains["medium"]) == {f"looper{n}" for n in range(1, 7)}
+    assert gains["thin"] != gains["medium"]  # each coil's controllers are designed at its own trim
 
 
 def test_coil_change_to_an_unknown_schedule_is_422(client):
