@@ -1,11 +1,19 @@
-"""The ``millsim`` command. Every refusal is one line on stderr and exit status 2, never a traceback."""
+"""The ``millsim`` command. Every refusal is one line on stderr and exit status 2, never a traceback.
+
+The analysis, server, plotting and regression stacks are imported inside the subcommand that needs them:
+together they take 1.5-2 s to import (numba, cvxpy, uvicorn, zenoh, matplotlib, dask), so ``millsim archive
+info`` or ``schedule check`` would otherwise pay for what they never use.
+"""
 
 import argparse
 import json
 import sys
 
 from millsim.errors import MillsimError
+from services.archive.export import export_csv
+from services.archive.reader import archive_info
 from services.shipped import BASELINES_DIR, SCENARIOS_DIR, schedule_file
+from services.tables import format_kpi_report, format_linear_model, format_trim_table
 
 
 def _print_json(obj) -> None:
@@ -19,8 +27,6 @@ def cmd_linearize(args) -> None:
     if args.json:
         _print_json(report)
     else:
-        from services.tables import format_linear_model
-
         print(format_linear_model(report))
 
 
@@ -47,14 +53,11 @@ def cmd_simulate(args) -> None:
     if args.json:
         _print_json(report)
     else:
-        from services.tables import format_kpi_report
-
         print(format_kpi_report(report))
 
 
 def cmd_schedule_check(args) -> None:
     from services.analysis import trim_table_rows
-    from services.tables import format_trim_table
 
     name, rows, loopers = trim_table_rows(schedule_file(args.file))
     print(format_trim_table(name, rows, loopers))
@@ -67,14 +70,10 @@ def cmd_serve(args) -> None:
 
 
 def cmd_archive_info(args) -> None:
-    from services.archive.reader import archive_info
-
     _print_json(archive_info(args.file).to_json())
 
 
 def cmd_archive_export(args) -> None:
-    from services.archive.export import export_csv
-
     for path in export_csv(args.file, args.csv):
         print(path)
 

@@ -7,6 +7,7 @@ starts and stops one.
 
 import asyncio
 from contextlib import asynccontextmanager
+from importlib import metadata
 
 from fastapi import FastAPI, HTTPException, Request, status
 from fastapi.exceptions import RequestValidationError
@@ -40,8 +41,6 @@ def create_app(settings: Settings, runtime: Runtime | None = None) -> FastAPI:
         finally:
             if owned:
                 await asyncio.to_thread(app.state.runtime.close)
-
-    from importlib import metadata
 
     app = FastAPI(
         title="millsim",

@@ -45,11 +45,12 @@ class DaskCluster:
     """A client of an existing Dask scheduler (``tcp://HOST:8786``); the workers must have millsim installed."""
 
     def __init__(self, address: str, timeout_s: float = DASK_CONNECT_TIMEOUT_S):
-        from distributed import Client
+        from distributed import Client, wait  # dask takes a second to import; only --dask needs it
 
         if not address.startswith(("tcp://", "tls://", "inproc://", "ws://", "wss://")):
             raise MillsimError(f"dask: '{address}' is not a scheduler address like tcp://HOST:8786")
         self.address = address
+        self._wait = wait
         try:
             self._client = Client(address, timeout=timeout_s, set_as_default=False)
         except (OSError, TimeoutError) as exc:
@@ -66,10 +67,8 @@ class DaskCluster:
         return self._client.submit(fn, arg, pure=False)
 
     def wait_any(self, futures) -> set:
-        from distributed import wait as dask_wait
-
         with self._client.as_current():  # this client, not a process-wide default one
-            return dask_wait(list(futures), return_when="FIRST_COMPLETED").done
+            return self._wait(list(futures), return_when="FIRST_COMPLETED").done
 
     def close(self) -> None:
         self._client.close()
