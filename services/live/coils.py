@@ -10,7 +10,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from millsim.control.base import LooperController, check_controller_name
-from millsim.errors import MillsimError, ScheduleError
+from millsim.errors import MillsimError
 from millsim.params import MillParams
 from millsim.runner import design_looper
 from millsim.schedule import Schedule, to_params
@@ -57,10 +57,9 @@ class Coil:
 def check_plan(plan: CoilPlan) -> None:
     """Refuse, before any synthesis, controller names or looper numbers the plan's mill cannot take."""
     check_controller_name(plan.controller)
-    n_loopers = len(plan.schedule.loopers)
+    p = to_params(plan.schedule)  # 0.2 ms, and it cannot fail: the stored schedule passed the same trim
     for number, name in plan.loopers.items():
-        if not 1 <= number <= n_loopers:
-            raise ScheduleError(f"loopers.{number}: not a looper of schedule {plan.schedule.name} (1..{n_loopers})")
+        p.looper_index(number, "loopers")
         check_controller_name(name)
 
 

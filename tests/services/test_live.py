@@ -348,3 +348,10 @@ def test_pruning_deletes_the_oldest_archives_and_never_the_open_one(tmp_path):
         files.append(path)
     deleted = prune_archives(tmp_path, keep_bytes=2500, keep=files[0])  # the oldest is the one being written
     assert deleted == files[1:4] and sorted(tmp_path.glob("*.mcap")) == [files[0], files[4]]
+
+
+def test_a_coil_change_naming_a_looper_the_schedule_lacks_is_refused_before_synthesis(client):
+    response = client.put("/mill/schedule", json={"schedule_id": "paper-table2", "loopers": {"9": "hinf"}})
+    assert response.status_code == 422
+    assert response.json()["detail"] == "loopers: 9 is not a looper of this mill (1..6)"
+    assert client.get("/mill/state").json()["pending"]["schedule"] is None
