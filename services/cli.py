@@ -161,7 +161,7 @@ def _add_serve_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--zenoh-connect", action="append")
     p.add_argument("--zenoh-config")
     p.add_argument("--mill")
-    p.add_argument("--schedule")
+    p.add_argument("--schedule", help="the first coil's schedule: a file, or the name of a shipped one")
     p.add_argument("--archive-dir")
     p.add_argument("--telemetry-rate-hz", type=float)
 

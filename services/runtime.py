@@ -19,6 +19,7 @@ from services.live.pacing import tune_for_real_time
 from services.runs.queue import RunQueue
 from services.schedule_store import ScheduleStore, StoredSchedule
 from services.settings import LIVE_CONTROL_PERIOD_S, Settings, SettingsError
+from services.shipped import schedule_file
 
 _log = logging.getLogger(__name__)
 
@@ -43,7 +44,7 @@ class Runtime:
         except OSError as exc:
             raise SettingsError(f"setting archive_dir={str(s.archive_dir)!r}: cannot create: {exc.strerror}") from None
         self.store.load()
-        self.default_schedule = self.store.add_file(s.schedule)
+        self.default_schedule = self.store.add_file(schedule_file(str(s.schedule)))  # a file or a shipped name
         plan = CoilPlan(
             self.default_schedule.schedule, self.default_schedule.id, self.default_schedule.document, s.controller
         )
