@@ -69,7 +69,8 @@ def _targets(index: int, dist: Disturbance, p: MillParams) -> list[int]:
                     f"disturbances.{index}.stands: {name} is not a stand of this mill ({', '.join(names)})"
                 )
         return [names.index(n) for n in chosen]
-    numbers = p.looper_numbers if dist.loopers == "all" else dist.loopers or ()
+    assert dist.loopers is not None  # the model requires exactly one of loopers and stands
+    numbers = p.looper_numbers if dist.loopers == "all" else dist.loopers
     return [p.looper_index(n, f"disturbances.{index}.loopers") for n in numbers]
 
 
