@@ -70,14 +70,8 @@ def _targets(index: int, dist: Disturbance, p: MillParams) -> list[int]:
                 )
         return [names.index(n) for n in chosen]
     assert dist.loopers is not None  # the model requires exactly one of loopers and stands
-    numbers = list(p.looper_numbers)
-    chosen_numbers = numbers if dist.loopers == "all" else dist.loopers
-    for number in chosen_numbers:
-        if number not in numbers:
-            raise ScenarioError(
-                f"disturbances.{index}.loopers: {number} is not a looper of this mill ({numbers[0]}..{numbers[-1]})"
-            )
-    return [numbers.index(n) for n in chosen_numbers]
+    numbers = p.looper_numbers if dist.loopers == "all" else dist.loopers
+    return [p.looper_index(n, f"disturbances.{index}.loopers") for n in numbers]
 
 
 def _column(layout: Layout, channel: str, target: int) -> int:
@@ -105,15 +99,10 @@ def _compile(index, dist, scenario, p, op, layout, seed) -> list[_Channel]:
             _Channel(
                 [_column(layout, dist.channel, target) for target in group],
                 dist.start_s,
-                _scaled(fn, scale),
+                lambda tau, fn=fn, scale=scale: scale * fn(tau),
             )
         )
     return channels
-
-
-def _scaled(signal: Callable[[np.ndarray], np.ndarray], scale: float) -> Callable[[np.ndarray], np.ndarray]:
-    """``signal``, in the channel's unit, as SI values."""
-    return lambda tau: scale * signal(tau)
 
 
 def _signal(dist: Disturbance, target: int, scenario: Scenario, p: MillParams, op: OperatingPoint, rng):

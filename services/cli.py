@@ -1,13 +1,19 @@
-"""The ``millsim`` command. Every refusal is one line on stderr and exit status 2, never a traceback."""
+"""The ``millsim`` command. Every refusal is one line on stderr and exit status 2, never a traceback.
+
+The analysis, server, plotting and regression stacks are imported inside the subcommand that needs them:
+together they take 1.5-2 s to import (numba, cvxpy, uvicorn, zenoh, matplotlib, dask), so ``millsim archive
+info`` or ``schedule check`` would otherwise pay for what they never use.
+"""
 
 import argparse
 import json
 import sys
-from pathlib import Path
 
 from millsim.errors import MillsimError
-
-SCHEDULES_DIR = Path(__file__).resolve().parent.parent / "schedules"
+from services.archive.export import export_csv
+from services.archive.reader import archive_info
+from services.shipped import BASELINES_DIR, SCENARIOS_DIR, schedule_file
+from services.tables import format_kpi_report, format_linear_model, format_trim_table
 
 
 def _print_json(obj) -> None:
@@ -17,19 +23,17 @@ def _print_json(obj) -> None:
 def cmd_linearize(args) -> None:
     from services.analysis import linear_model_report
 
-    report = linear_model_report(args.schedule, args.looper, args.at)
+    report = linear_model_report(schedule_file(args.schedule), args.looper, args.at)
     if args.json:
         _print_json(report)
     else:
-        from services.tables import format_linear_model
-
         print(format_linear_model(report))
 
 
 def cmd_synth(args) -> None:
     from services.analysis import synthesis_report
 
-    report = synthesis_report(args.schedule, args.looper, args.at, args.controller)
+    report = synthesis_report(schedule_file(args.schedule), args.looper, args.at, args.controller)
     if args.json:
         _print_json(report)
     else:
@@ -49,16 +53,13 @@ def cmd_simulate(args) -> None:
     if args.json:
         _print_json(report)
     else:
-        from services.tables import format_kpi_report
-
         print(format_kpi_report(report))
 
 
 def cmd_schedule_check(args) -> None:
     from services.analysis import trim_table_rows
-    from services.tables import format_trim_table
 
-    name, rows, loopers = trim_table_rows(args.file)
+    name, rows, loopers = trim_table_rows(schedule_file(args.file))
     print(format_trim_table(name, rows, loopers))
 
 
@@ -69,14 +70,10 @@ def cmd_serve(args) -> None:
 
 
 def cmd_archive_info(args) -> None:
-    from services.archive import archive_info
-
     _print_json(archive_info(args.file).to_json())
 
 
 def cmd_archive_export(args) -> None:
-    from services.archive import export_csv
-
     for path in export_csv(args.file, args.csv):
         print(path)
 
@@ -121,7 +118,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("schedule", help="rolling schedule tools")
     ssub = p.add_subparsers(dest="schedule_command", required=True)
     c = ssub.add_parser("check", help="validate a schedule and print its trim")
-    c.add_argument("file")
+    c.add_argument("file", help="a schedule file, or the name of a shipped one (medium, thin.yaml, ...)")
     c.set_defaults(func=cmd_schedule_check)
 
     p = sub.add_parser("serve", help="live mill + REST + Zenoh (the main job)")
@@ -139,9 +136,9 @@ def build_parser() -> argparse.ArgumentParser:
     c.set_defaults(func=cmd_archive_export)
 
     p = sub.add_parser("regress", help="nightly plant-wide regression")
-    p.add_argument("dirs", nargs="*", default=[str(SCHEDULES_DIR / "scenarios")])
+    p.add_argument("dirs", nargs="*", default=[str(SCENARIOS_DIR)])
     p.add_argument("--report", default="reports/regress", metavar="DIR")
-    p.add_argument("--baselines", default=str(SCHEDULES_DIR / "baselines"), metavar="DIR")
+    p.add_argument("--baselines", default=str(BASELINES_DIR), metavar="DIR")
     p.add_argument("--update-baselines", action="store_true")
     p.add_argument("--dask", metavar="tcp://HOST:8786")
     p.add_argument("--workers", type=int)
@@ -164,7 +161,7 @@ def _add_serve_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--zenoh-connect", action="append")
     p.add_argument("--zenoh-config")
     p.add_argument("--mill")
-    p.add_argument("--schedule")
+    p.add_argument("--schedule", help="the first coil's schedule: a file, or the name of a shipped one")
     p.add_argument("--archive-dir")
     p.add_argument("--telemetry-rate-hz", type=float)
 

@@ -7,6 +7,7 @@ starts and stops one.
 
 import asyncio
 from contextlib import asynccontextmanager
+from importlib import metadata
 
 from fastapi import FastAPI, HTTPException, Request, status
 from fastapi.exceptions import RequestValidationError
@@ -14,9 +15,10 @@ from fastapi.responses import JSONResponse
 
 from millsim.errors import MillsimError
 from services.api.routes import mill, runs, schedules
-from services.jobs import QueueFull, UnknownRun
-from services.live import MillBusy
-from services.server import Runtime, UnknownSchedule
+from services.live.mill import MillBusy
+from services.runs.queue import QueueFull, UnknownRun
+from services.runtime import Runtime
+from services.schedule_store import UnknownSchedule
 from services.settings import Settings
 
 STATUS_OF = (
@@ -39,8 +41,6 @@ def create_app(settings: Settings, runtime: Runtime | None = None) -> FastAPI:
         finally:
             if owned:
                 await asyncio.to_thread(app.state.runtime.close)
-
-    from importlib import metadata
 
     app = FastAPI(
         title="millsim",

@@ -5,9 +5,10 @@ from typing import Annotated
 
 from fastapi import Depends, HTTPException, Request, status
 
-from services.jobs import RunQueue
-from services.live import LiveMill
-from services.server import Runtime, ScheduleStore
+from services.live.mill import LiveMill
+from services.runs.queue import RunQueue
+from services.runtime import Runtime
+from services.schedule_store import ScheduleStore
 from services.settings import Settings
 
 

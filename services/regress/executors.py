@@ -4,11 +4,11 @@ Both take the same module-level functions of ``services.regress.worker`` and han
 ``result()``; ``wait_any`` blocks until at least one of them is done. Neither holds any physics.
 """
 
-import multiprocessing
 import os
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, wait
 
 from millsim.errors import MillsimError
+from services.procs import spawn_pool
 
 DASK_CONNECT_TIMEOUT_S = 10
 
@@ -20,7 +20,7 @@ class LocalPool:
         if workers is not None and workers < 1:
             raise MillsimError(f"workers: {workers} must be at least 1")
         self.workers = workers or os.cpu_count() or 1
-        self._pool = ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("spawn"))
+        self._pool = spawn_pool(self.workers)
 
     def describe(self) -> str:
         return f"local process pool, {self.workers} worker{'s' if self.workers != 1 else ''}"
@@ -45,11 +45,12 @@ class DaskCluster:
     """A client of an existing Dask scheduler (``tcp://HOST:8786``); the workers must have millsim installed."""
 
     def __init__(self, address: str, timeout_s: float = DASK_CONNECT_TIMEOUT_S):
-        from distributed import Client
+        from distributed import Client, wait  # dask takes a second to import; only --dask needs it
 
         if not address.startswith(("tcp://", "tls://", "inproc://", "ws://", "wss://")):
             raise MillsimError(f"dask: '{address}' is not a scheduler address like tcp://HOST:8786")
         self.address = address
+        self._wait = wait
         try:
             self._client = Client(address, timeout=timeout_s, set_as_default=False)
         except (OSError, TimeoutError) as exc:
@@ -66,10 +67,8 @@ class DaskCluster:
         return self._client.submit(fn, arg, pure=False)
 
     def wait_any(self, futures) -> set:
-        from distributed import wait as dask_wait
-
         with self._client.as_current():  # this client, not a process-wide default one
-            return dask_wait(list(futures), return_when="FIRST_COMPLETED").done
+            return self._wait(list(futures), return_when="FIRST_COMPLETED").done
 
     def close(self) -> None:
         self._client.close()

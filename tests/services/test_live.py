@@ -13,12 +13,15 @@ import yaml
 import zenoh
 from mcap.reader import make_reader
 
-from services.archive import archive_info, iter_messages
+from services.archive.reader import archive_info, iter_messages
 from services.bus import keys
 from services.bus.zenoh_bus import ZenohBus, build_config
-from services.live import CoilPlan, LiveConfig, LiveMill, design_coil, prune_archives
-from services.server import ScheduleStore
-from services.settings import SCHEDULES_DIR
+from services.live.coils import CoilPlan, design_coil
+from services.live.config import LiveConfig
+from services.live.mill import LiveMill
+from services.live.segments import prune_archives
+from services.schedule_store import ScheduleStore
+from services.shipped import SCHEDULES_DIR
 
 pytestmark = [pytest.mark.service, pytest.mark.timeout(120)]
 
@@ -149,7 +152,9 @@ def test_invalid_setpoints_are_refused_with_the_reason_and_change_nothing(
     assert client.put("/mill/loopers/3/setpoint", json={"theta": 20}).json()["detail"] == (
         "theta: Extra inputs are not permitted"
     )
-    assert client.put("/mill/loopers/9/setpoint", json={"theta_deg": 20}).status_code == 404
+    unknown = client.put("/mill/loopers/9/setpoint", json={"theta_deg": 20})
+    assert unknown.status_code == 404
+    assert unknown.json()["detail"] == "looper: 9 is not a looper of this mill (1..6)"
 
     publisher = publisher_for(wait_for, zenoh_session, keys.looper_setpoint(3, mill))
     publisher.put(json.dumps({"theta_deg": 60.0}))
@@ -236,7 +241,9 @@ def test_coil_change_synthesizes_then_switches_and_archives_each_coil(live_serve
         poll_s=0.1,
     )
     assert state["schedule"]["name"] == "paper-table2-9mpa"
-    assert all(lp["sigma_ref_mpa"] == sigma_mpa and lp["controller"] == "hinf" for lp in state["loopers"])
+    # MPa -> Pa -> MPa is exact for most values, not all: the same tension to the last digits
+    assert all(lp["sigma_ref_mpa"] == pytest.approx(sigma_mpa, rel=1e-12) for lp in state["loopers"])
+    assert all(lp["controller"] == "hinf" for lp in state["loopers"])
     hit = wait_for(
         lambda: telemetry.first(
             keys.looper_telemetry(1, mill), lambda p: p["sigma_ref_mpa"] == pytest.approx(sigma_mpa)
@@ -341,3 +348,10 @@ def test_pruning_deletes_the_oldest_archives_and_never_the_open_one(tmp_path):
         files.append(path)
     deleted = prune_archives(tmp_path, keep_bytes=2500, keep=files[0])  # the oldest is the one being written
     assert deleted == files[1:4] and sorted(tmp_path.glob("*.mcap")) == [files[0], files[4]]
+
+
+def test_a_coil_change_naming_a_looper_the_schedule_lacks_is_refused_before_synthesis(client):
+    response = client.put("/mill/schedule", json={"schedule_id": "paper-table2", "loopers": {"9": "hinf"}})
+    assert response.status_code == 422
+    assert response.json()["detail"] == "loopers: 9 is not a looper of this mill (1..6)"
+    assert client.get("/mill/state").json()["pending"]["schedule"] is None
