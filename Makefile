@@ -1,23 +1,30 @@
 # The two set-up commands of the README are `make run` and `make test`; both install on first use.
+# Versions that move results are pinned in constraints.txt (README: "Pinned versions").
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install run test bench clean
+.PHONY: install run test lint bench clean
 
 install: $(STAMP)
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml constraints.txt
+	@echo "millsim: installing into $(VENV) (first time: about a minute)"
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
-	$(BIN)/pip install --quiet -e '.[test]'
+	$(BIN)/pip install --quiet -c constraints.txt -e '.[test]'
 	touch $(STAMP)
 
 run: $(STAMP)
 	$(BIN)/millsim serve
 
-test: $(STAMP)
+lint: $(STAMP)
+	$(BIN)/ruff format --check --quiet .
+	$(BIN)/ruff check --quiet .
+	$(BIN)/mypy millsim
+
+test: lint
 	$(BIN)/python -m pytest -q
 
 bench: $(STAMP)
