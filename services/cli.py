@@ -81,6 +81,16 @@ def cmd_archive_export(args) -> None:
         print(path)
 
 
+def cmd_docs(args) -> None:
+    from services.docs.build import build_docs, fresh_design_cache, report_outcome
+
+    fresh_design_cache()
+    outcome = build_docs(Path(args.root), check=args.check)
+    print(report_outcome(outcome))
+    if outcome.drifted:
+        sys.exit(1)
+
+
 def cmd_regress(args) -> None:
     from services.regress.run import regress
 
@@ -137,6 +147,11 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("file")
     c.add_argument("--csv", required=True, metavar="DIR")
     c.set_defaults(func=cmd_archive_export)
+
+    p = sub.add_parser("docs", help="write the README's result tables and docs/ figures from fresh runs")
+    p.add_argument("--check", action="store_true", help="compare with the README instead; exit 1 if it drifted")
+    p.add_argument("--root", default=".", help="the checkout whose README.md and docs/ are written")
+    p.set_defaults(func=cmd_docs)
 
     p = sub.add_parser("regress", help="nightly plant-wide regression")
     p.add_argument("dirs", nargs="*", default=[str(SCHEDULES_DIR / "scenarios")])
