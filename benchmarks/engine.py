@@ -25,7 +25,8 @@ the kernel is compiled (or loaded from numba's cache) before the clocks start. T
 to one CPU; each figure is the best of ``--repeats`` by wall time (``by_cpu_time`` repeats them by
 the process's CPU time, for a shared box). The repeats go round-robin over all the figures, solve_ivp
 included, so that the ratios compare runs from the same spells of a machine whose speed drifts (a VM's
-did by 1.8x over minutes). ``--json`` prints one line.
+did by 1.8x over minutes). ``--json`` prints one line; ``--record`` writes docs/measurements/engine.json,
+from which ``make docs`` writes the README's table.
 
     .venv/bin/python benchmarks/engine.py [--json]
 """
@@ -33,13 +34,11 @@ did by 1.8x over minutes). ``--json`` prints one line.
 import argparse
 import json
 import os
-import platform
 import sys
 import time
 from functools import partial
 from pathlib import Path
 
-import numba
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -53,28 +52,13 @@ from millsim.signals import DisturbanceTable  # noqa: E402
 from millsim.sim.batch import BatchMember, BatchSimulation  # noqa: E402
 from millsim.sim.engine import Simulation  # noqa: E402
 from millsim.sim.reference import integrate_reference  # noqa: E402
+from services.docs.measurements import machine, write_measurement  # noqa: E402
 
 SCENARIO = ROOT / "schedules" / "scenarios" / "plantwide-paper.yaml"
 SINGLE_SECONDS = 60.0
 BATCH_SIZES = (1, 10, 100)
 # periods per record in the recording peers: as 19 of the 22 nightly scenarios record, and almost not at all
 SPARSE_RECORDINGS = (10, 1000)
-
-
-def machine() -> dict:
-    model = platform.processor()
-    try:
-        with open("/proc/cpuinfo") as f:
-            model = next(line.split(":", 1)[1].strip() for line in f if line.startswith("model name"))
-    except (OSError, StopIteration):
-        pass
-    return {
-        "cpu": model,
-        "nproc": os.cpu_count(),
-        "python": platform.python_version(),
-        "numba": numba.__version__,
-        "numpy": np.__version__,
-    }
 
 
 def pin_to_one_cpu() -> None:
@@ -179,6 +163,7 @@ def time_solve_ivp(scenario, p, controllers, dist, seconds: float) -> Clocks:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--json", action="store_true", help="print one JSON line")
+    parser.add_argument("--record", action="store_true", help="write docs/measurements/engine.json for make docs")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--batch-seconds", type=float, default=10.0, help="simulated seconds per batch member")
     parser.add_argument("--peer-seconds", type=float, default=1.0, help="simulated seconds of the solve_ivp peer")
@@ -223,7 +208,7 @@ def main() -> None:
         "rtf_single": round(rtf_single, 1),
         "rtf_batch": {n: round(v, 1) for n, v in rtf_batch.items()},
         "speedup_vs_solve_ivp": round(rtf_single / rtf_peer, 1),
-        "machine": machine(),
+        "machine": machine(),  # also recorded beside the figures by --record
         "rtf_solve_ivp": round(rtf_peer, 3),
         "us_per_member_period": {n: round(1e3 / v, 3) for n, v in rtf_batch.items()},
         # the same batch of 100 recording one period in 10, and in 1000: what the records cost
@@ -251,6 +236,8 @@ def main() -> None:
             "compile_or_load_s": round(warmup_s, 1),
         },
     }
+    if args.record:
+        write_measurement(ROOT, "engine", {k: v for k, v in result.items() if k != "machine"})
     if args.json:
         print(json.dumps(result))
         return

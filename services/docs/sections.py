@@ -16,6 +16,7 @@ import numpy as np
 from millsim import paper
 from millsim.control.norms import hinf_norm
 from services.analysis import linear_model_report, simulate_report, synthesis_report, trim_table_rows
+from services.docs.measurements import provenance, read_measurement
 from services.docs.regions import EXACT, Tolerance
 from services.regress.baselines import DEFAULT_TOLERANCES
 from services.tables import format_trim_table
@@ -129,6 +130,42 @@ def kpi_table(report: dict) -> str:
             rows.append(([number_] if several else []) + [label, *cells])
     headers = (["looper"] if several else []) + ["controller", *KPI_HEADERS.values()]
     return table(headers, rows)
+
+
+def engine_section(root: Path) -> Section:
+    def render() -> str:
+        doc = read_measurement(root, "engine")
+        f = doc["figures"]
+        sizes = list(f["rtf_batch"])
+        per = lambda d, unit="×": " / ".join(f"{d[n]:g}{unit}" for n in sizes)
+        rows = [
+            ["one 60 s plant-wide run, six ismc-hinf loopers, 1 ms control (`rtf_single`)", f"{f['rtf_single']:g}×"],
+            [f"batch of {' / '.join(sizes)}, aggregate (`rtf_batch`)", per(f["rtf_batch"])],
+            [f"µs per member-period at {' / '.join(sizes)}", per(f["us_per_member_period"], "")],
+            [
+                "speed-up over solve_ivp of the same closed loop (`speedup_vs_solve_ivp`)",
+                f"{f['speedup_vs_solve_ivp']:g}×",
+            ],
+        ]
+        rows += [
+            [f"batch of {sizes[-1]} recording one period in {key.rsplit('_', 1)[1]} (`{key}`)", f"{f[key]:g}×"]
+            for key in f
+            if key.startswith("rtf_batch_100_record_every_")
+        ]
+        rows += [
+            [
+                f"batch of {sizes[-1]} keeping every Block (`rtf_batch_100_blocks_kept`)",
+                f"{f['rtf_batch_100_blocks_kept']:g}×",
+            ],
+            [
+                "outside the clock: disturbance tables (µs per period), compile or cache load (s)",
+                f"{f['outside_the_clock']['disturbance_table_us_per_period']:g} µs, "
+                f"{f['outside_the_clock']['compile_or_load_s']:g} s",
+            ],
+        ]
+        return table(["figure", "measured"], rows) + "\n\n" + provenance(doc)
+
+    return Section("bench:engine", render)
 
 
 def readme_sections(root: Path) -> list[Section]:
