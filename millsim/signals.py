@@ -99,10 +99,15 @@ def _compile(index, dist, scenario, p, op, layout, seed) -> list[_Channel]:
             _Channel(
                 [_column(layout, dist.channel, target) for target in group],
                 dist.start_s,
-                lambda tau, fn=fn, scale=scale: scale * fn(tau),
+                _scaled(fn, scale),
             )
         )
     return channels
+
+
+def _scaled(signal: Callable[[np.ndarray], np.ndarray], scale: float) -> Callable[[np.ndarray], np.ndarray]:
+    """``signal``, in the channel's unit, as SI values."""
+    return lambda tau: scale * signal(tau)
 
 
 def _signal(dist: Disturbance, target: int, scenario: Scenario, p: MillParams, op: OperatingPoint, rng):

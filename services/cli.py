@@ -8,6 +8,7 @@ info`` or ``schedule check`` would otherwise pay for what they never use.
 import argparse
 import json
 import sys
+from pathlib import Path
 
 from millsim.errors import MillsimError
 from services.archive.export import export_csv

@@ -7,7 +7,7 @@ import sys
 import numpy as np
 import pytest
 
-from millsim.errors import ScheduleError
+from millsim.errors import UnknownLooper
 from millsim.physics.linearize import looper_model, mill_model
 from millsim.physics.mill import layout_of, rhs
 from millsim.physics.trim import isolated_looper, printed_operating_point, trim_mill
@@ -127,9 +127,9 @@ def test_coupling_terms_are_present_in_the_mill_model(paper_params):
 
 
 def test_a_looper_outside_the_mill_or_segment_is_refused_with_its_range(paper_params):
-    with pytest.raises(ScheduleError, match=r"^looper: 9 is not a looper of this mill \(1\.\.6\)$"):
+    with pytest.raises(UnknownLooper, match=r"^looper: 9 is not a looper of this mill \(1\.\.6\)$"):
         isolated_looper(paper_params, 9)
     segment = isolated_looper(paper_params, 4)
-    with pytest.raises(ScheduleError, match=r"^looper: 3 is not a looper of this mill \(4\.\.4\)$"):
+    with pytest.raises(UnknownLooper, match=r"^looper: 3 is not a looper of this mill \(4\.\.4\)$"):
         isolated_looper(segment, 3)
     assert isolated_looper(segment, 4).looper_numbers == (4,)  # a segment's own looper is its segment again
