@@ -1,4 +1,4 @@
-"""H-infinity norm of a stable state-space system, independent of any LMI solver.
+"""H-infinity and H2 norms of a stable state-space system, independent of any LMI solver.
 
 The norm ``||C (sI - A)^-1 B + D||_inf`` of eq (20) is computed by the two-step algorithm of
 Boyd-Balakrishnan and Bruinsma-Steinbuch: a level ``gamma`` is exceeded somewhere on the
@@ -8,6 +8,7 @@ what the synthesis in :mod:`millsim.control.hinf` promises, so it must not share
 """
 
 import numpy as np
+import scipy.linalg
 
 from millsim.errors import SynthesisError
 
@@ -106,6 +107,38 @@ def hinf_norm(A, B, C, D=None, *, rtol=1e-7):
             return lower  # the crossings were rounding artefacts: nothing on the axis exceeds level
         lower = peak
     raise SynthesisError(f"hinf_norm: no convergence in {_MAX_ITERATIONS} iterations at rtol={rtol}")
+
+
+def h2_norm(A, B, C):
+    """H2 norm of ``C (sI - A)^-1 B`` from the controllability Gramian, independent of any LMI solver.
+
+    ``A P + P A' + B B' = 0`` and ``||G||_2^2 = trace(C P C')``: the energy of the impulse responses,
+    summed over the inputs.
+
+    Parameters
+    ----------
+    A, B, C : array_like
+        State-space matrices, shapes (n, n), (n, m) and (p, n). ``A`` must be Hurwitz.
+
+    Returns
+    -------
+    float
+        The norm.
+
+    Raises
+    ------
+    SynthesisError
+        If ``A`` is not Hurwitz (the norm is then infinite), or on bad shapes.
+
+    Examples
+    --------
+    >>> round(h2_norm([[-2.0]], [[1.0]], [[1.0]]), 6)  # integral of exp(-4 t) is 1/4
+    0.5
+    """
+    A, B, C, _ = _as_system(A, B, C, None)
+    _require_hurwitz(A)
+    gramian = scipy.linalg.solve_continuous_lyapunov(A, -B @ B.T)
+    return float(np.sqrt(max(np.trace(C @ gramian @ C.T), 0.0)))
 
 
 def _as_system(A, B, C, D):
