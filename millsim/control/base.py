@@ -22,7 +22,7 @@ from millsim.control.pid import PID_SCHEMES, tune_pid
 from millsim.errors import SynthesisError
 from millsim.physics.linearize import LinearModel
 
-CONTROLLERS = PID_SCHEMES + ("hinf", "ismc-hinf")
+CONTROLLERS = PID_SCHEMES + ("hinf", "ismc-hinf", "h2hinf", "ismc-h2hinf")
 
 # the weights under eq (24); H has 9 rows (the paper prints 8, see paper-notes)
 PAPER_C = np.vstack([np.diag([0.1, 0.2, 0.1, 0.1, 0.2, 5.0, 5.0]), np.zeros((2, 7))])
@@ -31,13 +31,27 @@ PAPER_H = np.vstack([np.zeros((7, 2)), 5.0 * np.eye(2)])
 
 @dataclass(frozen=True)
 class ControllerOptions:
-    """Design options: the H-infinity weights of z = C x + H u (eq 19) and the ISMC rho, epsilon (eq 26)."""
+    """Design options: the H-infinity weights of z = C x + H u (eq 19), the ISMC rho, epsilon (eq 26), and
+    the mixed H2/H-infinity design's performance weights, H-infinity bound and pole band.
+
+    The ``h2_weight_*`` fields weight the deviations of ``z2`` (:mod:`millsim.control.h2hinf`) in the
+    reciprocal of their paper unit (1/(deg*s), 1/deg, 1/(MPa*s), 1/MPa; the inputs in 1/(kN*m) and
+    1/(cm/s)). ``gamma_max_factor`` bounds ``||T_zw||_inf`` on the paper's z by that multiple of gamma*;
+    ``pole_band_per_s`` is the band of closed-loop real parts in 1/s.
+    """
 
     C: tuple = tuple(map(tuple, PAPER_C))
     H: tuple = tuple(map(tuple, PAPER_H))
     rho: float = 1.2
     epsilon: float = 0.05
     gamma_tolerance: float = 0.001
+    h2_weight_q: float = 1.0
+    h2_weight_theta: float = 1.0
+    h2_weight_p: float = 30.0
+    h2_weight_sigma: float = 1.0
+    h2_input_weight: float = 0.01
+    gamma_max_factor: float = 2.4
+    pole_band_per_s: tuple = (-300.0, -0.5)
 
 
 @dataclass(frozen=True)
@@ -111,6 +125,8 @@ def _design(name: str, model: LinearModel, options: ControllerOptions) -> Looper
             B,
             details={"gains": tuning.gains, "itae": tuning.itae, "robustness": tuning.robustness},
         )
+    if name in ("h2hinf", "ismc-h2hinf"):
+        return _design_h2hinf(name, model, options)
     result = synthesize_hinf(
         A, B, model.D, np.array(options.C), np.array(options.H), gamma_tolerance=options.gamma_tolerance
     )
@@ -127,11 +143,43 @@ def _design(name: str, model: LinearModel, options: ControllerOptions) -> Looper
     )
 
 
+def _design_h2hinf(name: str, model: LinearModel, options: ControllerOptions) -> LooperController:
+    from millsim.control.h2hinf import performance_output, synthesize_h2hinf
+
+    index = {s: model.states.index(s) for s in ("q", "theta", "p", "sigma")}
+    weights = {index[s]: getattr(options, f"h2_weight_{s}") for s in index}
+    E, F = performance_output(len(model.states), len(model.inputs), weights, options.h2_input_weight)
+    result = synthesize_h2hinf(
+        model.A,
+        model.B,
+        model.D,
+        np.array(options.C),
+        np.array(options.H),
+        E,
+        F,
+        gamma_max_factor=options.gamma_max_factor,
+        pole_band_per_s=options.pole_band_per_s,
+    )
+    details = {"h2_norm": result.h2_norm, "h2_bound": result.h2_bound, "gamma_max": result.gamma_max}
+    return LooperController(
+        name,
+        result.K,
+        name == "ismc-h2hinf",
+        options.rho,
+        options.epsilon,
+        model.A,
+        model.B,
+        gamma=result.gamma,
+        gamma_opt=result.gamma_opt,
+        details={**details, "pole_band_per_s": list(result.pole_band_per_s)},
+    )
+
+
 def _design_code_hash() -> str:
     """Hash of the design code itself, so a changed synthesis never serves a stale cached design."""
     here = Path(__file__).resolve().parent
     h = hashlib.sha256()
-    for module in ("base.py", "hinf.py", "norms.py", "pid.py"):
+    for module in ("base.py", "hinf.py", "h2hinf.py", "norms.py", "pid.py"):
         h.update((here / module).read_bytes())
     return h.hexdigest()
 
