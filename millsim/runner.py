@@ -5,6 +5,7 @@ with the same scenario, schedule, controller set and seed gives the same result 
 """
 
 from collections.abc import Callable, Mapping
+from dataclasses import replace
 
 import numpy as np
 
@@ -29,6 +30,11 @@ def build_mill(scenario: Scenario, schedule: Schedule) -> MillParams:
     """The plant a scenario runs: the whole mill, or the paper's isolated looper when ``looper`` is set."""
     p = to_params(schedule)
     return isolated_looper(p, scenario.looper) if scenario.looper is not None else p
+
+
+def scenario_options(scenario: Scenario, options: ControllerOptions = DEFAULT_OPTIONS) -> ControllerOptions:
+    """``options`` with the design fields the scenario sets (its ``design`` section)."""
+    return replace(options, **scenario.design.overrides())
 
 
 def design_looper(
@@ -98,6 +104,7 @@ def run_scenario(
     """
     p = build_mill(scenario, schedule)
     check_events(scenario, p, coil_schedules)
+    options = scenario_options(scenario, options)
     seed = scenario.seed if seed is None else seed
     sim, table = _start_coil(scenario, p, controller_set, options, seed, k0=0)
     n_total = int(round(scenario.duration_s / scenario.control_period_s))

@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Annotated, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from millsim.errors import ScenarioError
 from millsim.validation import describe_validation_error
@@ -165,6 +165,34 @@ class ControllerSet(_Model):
         return self.loopers.get(number, self.default)
 
 
+NonNegative = Annotated[float, Field(ge=0)]
+
+
+class DesignOptions(_Model):
+    """Design options of the mixed H2/H-infinity controllers a scenario may set (the fields of the same name
+    in ``millsim.control.base.ControllerOptions``, where their units and defaults are documented); a field
+    left out keeps its default."""
+
+    h2_weight_q: NonNegative | None = None
+    h2_weight_theta: NonNegative | None = None
+    h2_weight_p: NonNegative | None = None
+    h2_weight_sigma: NonNegative | None = None
+    h2_input_weight: NonNegative | None = None
+    gamma_max_factor: Annotated[float, Field(gt=1)] | None = None
+    pole_band_per_s: tuple[float, float] | None = None
+
+    @field_validator("pole_band_per_s")
+    @classmethod
+    def _ordered_band(cls, band):
+        if band is not None and not band[0] < band[1] < 0.0:
+            raise ValueError(f"({band[0]:g}, {band[1]:g}) must satisfy re_min < re_max < 0")
+        return band
+
+    def overrides(self) -> dict:
+        """The fields the scenario sets, by name."""
+        return self.model_dump(exclude_none=True)
+
+
 class Scenario(_Model):
     name: str
     description: str = ""
@@ -181,6 +209,7 @@ class Scenario(_Model):
     controllers: list[str | ControllerSet] = Field(min_length=1)
     disturbances: list[Disturbance] = []
     events: list[Event] = []
+    design: DesignOptions = DesignOptions()
 
     @model_validator(mode="after")
     def _times(self):
