@@ -38,6 +38,12 @@ class ControllerOptions:
     reciprocal of their paper unit (1/(deg*s), 1/deg, 1/(MPa*s), 1/MPa; the inputs in 1/(kN*m) and
     1/(cm/s)). ``gamma_max_factor`` bounds ``||T_zw||_inf`` on the paper's z by that multiple of gamma*;
     ``pole_band_per_s`` is the band of closed-loop real parts in 1/s.
+
+    The defaults were chosen by measurement (``benchmarks/mixed_designs.py``). 2.4 gamma* = 16.97 puts the
+    certified bound below the tuned PID's norm (17.7-26.3) at every shipped looper where the PID can be
+    tuned. The -300 1/s edge keeps the paper looper's sampled loop stable with up to three periods of
+    delay; poles near -900 1/s are unstable with one. A p weight of 30 (the corner of the sigma objective
+    at 30 rad/s, above the paper's 7-20 rad/s disturbances) did best of 10, 20, 30, 50, 100 at that bound.
     """
 
     C: tuple = tuple(map(tuple, PAPER_C))
