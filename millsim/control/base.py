@@ -34,13 +34,33 @@ PAPER_H = np.vstack([np.zeros((7, 2)), 5.0 * np.eye(2)])
 
 @dataclass(frozen=True)
 class ControllerOptions:
-    """Design options: the H-infinity weights of z = C x + H u (eq 19) and the ISMC rho, epsilon (eq 26)."""
+    """Design options: the H-infinity weights of z = C x + H u (eq 19), the ISMC rho, epsilon (eq 26), and
+    the mixed H2/H-infinity design's performance weights, H-infinity bound and pole band.
+
+    The ``h2_weight_*`` fields weight the deviations of ``z2`` (:mod:`millsim.control.h2hinf`) in the
+    reciprocal of their paper unit (1/(deg*s), 1/deg, 1/(MPa*s), 1/MPa; the inputs in 1/(kN*m) and
+    1/(cm/s)). ``gamma_max_factor`` bounds ``||T_zw||_inf`` on the paper's z by that multiple of gamma*;
+    ``pole_band_per_s`` is the band of closed-loop real parts in 1/s.
+
+    The defaults were chosen by measurement (``benchmarks/mixed_designs.py``). 2.4 gamma* = 16.97 puts the
+    certified bound below the tuned PID's norm (17.7-26.3) at every shipped looper where the PID can be
+    tuned. The -300 1/s edge keeps the paper looper's sampled loop stable with up to three periods of
+    delay; poles near -900 1/s are unstable with one. A p weight of 30 (the corner of the sigma objective
+    at 30 rad/s, above the paper's 7-20 rad/s disturbances) did best of 10, 20, 30, 50, 100 at that bound.
+    """
 
     C: tuple = tuple(map(tuple, PAPER_C))
     H: tuple = tuple(map(tuple, PAPER_H))
     rho: float = 1.2
     epsilon: float = 0.05
     gamma_tolerance: float = 0.001
+    h2_weight_q: float = 1.0
+    h2_weight_theta: float = 1.0
+    h2_weight_p: float = 30.0
+    h2_weight_sigma: float = 1.0
+    h2_input_weight: float = 0.01
+    gamma_max_factor: float = 2.4
+    pole_band_per_s: tuple = (-300.0, -0.5)
 
 
 @dataclass(frozen=True)
@@ -113,6 +133,39 @@ def _hinf(model: LinearModel, options: ControllerOptions) -> LooperController:
     )
 
 
+def _h2hinf(model: LinearModel, options: ControllerOptions) -> LooperController:
+    """Mixed H2/H-infinity state feedback with a pole band (``millsim.control.h2hinf``)."""
+    from millsim.control.h2hinf import performance_output, synthesize_h2hinf  # cvxpy, as in _hinf
+
+    index = {s: model.states.index(s) for s in ("q", "theta", "p", "sigma")}
+    weights = {index[s]: getattr(options, f"h2_weight_{s}") for s in index}
+    E, F = performance_output(len(model.states), len(model.inputs), weights, options.h2_input_weight)
+    result = synthesize_h2hinf(
+        model.A,
+        model.B,
+        model.D,
+        np.array(options.C),
+        np.array(options.H),
+        E,
+        F,
+        gamma_max_factor=options.gamma_max_factor,
+        pole_band_per_s=options.pole_band_per_s,
+    )
+    details = {"h2_norm": result.h2_norm, "h2_bound": result.h2_bound, "gamma_max": result.gamma_max}
+    return LooperController(
+        "h2hinf",
+        result.K,
+        False,
+        options.rho,
+        options.epsilon,
+        model.A,
+        model.B,
+        gamma=result.gamma,
+        gamma_opt=result.gamma_opt,
+        details={**details, "pole_band_per_s": list(result.pole_band_per_s)},
+    )
+
+
 def _with_sliding(nominal: Designer) -> Designer:
     """``nominal``'s design with the integral sliding-mode term of eqs (25)-(26) added (``u = u0 + u1``)."""
 
@@ -127,6 +180,8 @@ DESIGNERS: Mapping[str, Designer] = MappingProxyType(
         **{scheme: _pid(scheme) for scheme in PID_SCHEMES},
         "hinf": _hinf,
         "ismc-hinf": _with_sliding(_hinf),
+        "h2hinf": _h2hinf,
+        "ismc-h2hinf": _with_sliding(_h2hinf),
     }
 )
 CONTROLLERS = tuple(DESIGNERS)
