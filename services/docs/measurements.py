@@ -20,7 +20,8 @@ _VERSIONS = ("numpy", "numba", "scipy", "cvxpy", "clarabel", "eclipse-zenoh")
 
 
 def machine() -> dict:
-    """The CPU, its count and the versions that move the figures."""
+    """The CPU, its count, how busy it was (the 1-minute load average when the figures were taken) and the
+    versions that move the figures."""
     model = platform.processor()
     try:
         with open("/proc/cpuinfo") as f:
@@ -33,7 +34,8 @@ def machine() -> dict:
             versions[package] = metadata.version(package)
         except metadata.PackageNotFoundError:
             continue
-    return {"cpu": model, "nproc": os.cpu_count(), "python": platform.python_version(), **versions}
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
+    return {"cpu": model, "nproc": os.cpu_count(), "load_1min": load, "python": platform.python_version(), **versions}
 
 
 def write_measurement(root: Path, name: str, figures: dict) -> Path:
@@ -64,5 +66,6 @@ def read_measurement(root: Path, name: str) -> dict:
 def provenance(doc: dict) -> str:
     """One line saying when, where and by which command a measurement was taken."""
     m = doc["machine"]
-    versions = ", ".join(f"{k} {v}" for k, v in m.items() if k not in ("cpu", "nproc"))
-    return f"Measured {doc['measured_utc']} on {m['nproc']} × {m['cpu']} ({versions}) by `{doc['command']}`."
+    versions = ", ".join(f"{k} {v}" for k, v in m.items() if k not in ("cpu", "nproc", "load_1min"))
+    load = "" if m.get("load_1min") is None else f", load average {m['load_1min']:.1f} at the end"
+    return f"Measured {doc['measured_utc']} on {m['nproc']} × {m['cpu']}{load} ({versions}) by `{doc['command']}`."
