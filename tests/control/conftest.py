@@ -9,6 +9,8 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
+from millsim import paper
+
 
 @dataclass(frozen=True)
 class Plant:
@@ -22,20 +24,7 @@ class Plant:
 
 
 def _eq23_plant():
-    A = np.zeros((7, 7))
-    A[0, 1] = A[1, 2] = A[3, 4] = 1.0
-    A[2, [1, 4, 5]] = [-97.3, -153.0, 332.0]
-    A[4, [2, 4, 6]] = [1.52, -3.27, -21.7]
-    A[5, 5], A[6, 6] = -100.0, -25.0
-    B = np.zeros((7, 2))
-    B[5, 0], B[6, 1] = 100.0, 25.0
-    D = np.zeros((7, 2))
-    D[2, 0], D[4, 1] = 332.0, 20.69  # eq (23) sign; eq (22) prints -20.69, no norm depends on it
-    C = np.zeros((9, 7))
-    C[:7, :7] = np.diag([0.1, 0.2, 0.1, 0.1, 0.2, 5.0, 5.0])
-    H = np.zeros((9, 2))
-    H[7:, :] = 5.0 * np.eye(2)  # the paper prints 8 rows; rows 8 and 9 must be 5 I to match C
-    return Plant(A=A, B=B, D=D, C=C, H=H)
+    return Plant(*paper.eq23_plant())
 
 
 @pytest.fixture(scope="session")
@@ -47,12 +36,7 @@ def eq23_plant():
 @pytest.fixture(scope="session")
 def eq24_gain():
     """The paper's H-infinity state feedback K of eq (24)."""
-    return np.array(
-        [
-            [-0.82, -0.02, -0.05, -1.21, 0.11, -0.78, 0.02],
-            [-0.13, -0.03, 0.01, 0.08, 0.25, 0.01, -0.81],
-        ]
-    )
+    return paper.EQ24_K
 
 
 @pytest.fixture(scope="session")
