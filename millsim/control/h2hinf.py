@@ -26,13 +26,13 @@ import cvxpy as cp
 import numpy as np
 
 from millsim.control.hinf import (
-    _LMI_MARGIN,
-    _lemma1_constraints,
-    _lmi_variables,
-    _minimise_rho,
-    _solve,
-    _validated_plant,
+    LMI_MARGIN,
     closed_loop,
+    lemma1_constraints,
+    lmi_variables,
+    minimise_rho,
+    solve_problem,
+    validated_plant,
 )
 from millsim.control.norms import h2_norm, hinf_norm
 from millsim.errors import SynthesisError
@@ -146,9 +146,9 @@ def synthesize_h2hinf(A, B, D, C, H, E, F, *, gamma_max_factor=3.0, pole_band_pe
     re_min, re_max = _checked_band(pole_band_per_s)
     if not gamma_max_factor > 1.0:
         raise SynthesisError(f"gamma_max_factor = {gamma_max_factor}, must be > 1 (gamma* itself needs unbounded K)")
-    plant = _validated_plant(A, B, D, C, H)
+    plant = validated_plant(A, B, D, C, H)
     E, F = _validated_output(plant, E, F)
-    gamma_opt = float(np.sqrt(_minimise_rho(plant, solver)))
+    gamma_opt = float(np.sqrt(minimise_rho(plant, solver)))
     gamma_max = gamma_max_factor * gamma_opt
     K, h2_bound, status = _minimise_h2(plant, E, F, gamma_max, (re_min, re_max), solver)
     loop = closed_loop(*plant, K)
@@ -197,28 +197,77 @@ def _validated_output(plant, E, F):
 
 def _minimise_h2(plant, E, F, gamma_max, band, solver):
     """``K = W X^-1`` minimising ``trace Z`` under the H2, Lemma 1 and pole-band LMIs on one ``X``."""
-    A, B = plant[0], plant[1]
-    X, W, _ = _lmi_variables(plant)
-    n, p2 = A.shape[0], E.shape[0]
-    Z = cp.Variable((p2, p2), symmetric=True)
-    M = A @ X + B @ W
-    Bw = h2_inputs(B, plant[2])
-    q = Bw.shape[1]
-    gramian = cp.bmat([[M + M.T, Bw], [Bw.T, -np.eye(q)]])  # M + M' + Bw Bw' < 0: X bounds the Gramian
-    output = cp.bmat([[Z, E @ X + F @ W], [(E @ X + F @ W).T, X]])  # Z > (E X + F W) X^-1 (.)'
-    re_min, re_max = band
+    X, W, _ = lmi_variables(plant)
+    Z = cp.Variable((E.shape[0], E.shape[0]), symmetric=True)
     constraints = [
-        (gramian + gramian.T) / 2 << -_LMI_MARGIN * np.eye(n + q),
-        (output + output.T) / 2 >> _LMI_MARGIN * np.eye(p2 + n),
-        (M + M.T) / 2 - re_max * X << -_LMI_MARGIN * np.eye(n),  # Re s < re_max
-        (M + M.T) / 2 - re_min * X >> _LMI_MARGIN * np.eye(n),  # Re s > re_min
-        *_lemma1_constraints(plant, X, W, gamma_max**2),
+        *h2_constraints(plant, E, F, X, W, Z),
+        *pole_band_constraints(plant, X, W, band),
+        *lemma1_constraints(plant, X, W, gamma_max**2),
     ]
     problem = cp.Problem(cp.Minimize(cp.trace(Z)), constraints)
+    re_min, re_max = band
     stage = f"mixed H2/H-infinity with gamma_max = {gamma_max:.4g}, poles in [{re_min:g}, {re_max:g}] 1/s"
-    status = _solve(problem, solver, stage)
+    status = solve_problem(problem, solver, stage)
     K = np.linalg.solve(X.value, W.value.T).T  # W X^-1 with X symmetric
     return K, float(np.sqrt(np.trace(Z.value))), status
+
+
+def h2_constraints(plant, E, F, X, W, Z):
+    """LMIs certifying ``||T_{[w, e] -> z2}||_2^2 < trace Z`` under ``u = W X^-1 x`` (state-feedback H2).
+
+    Parameters
+    ----------
+    plant : tuple of numpy.ndarray
+        ``(A, B, D, C, H)`` (:func:`millsim.control.hinf.validated_plant`).
+    E, F : numpy.ndarray
+        The performance output ``z2 = E x + F u``.
+    X, W, Z : cvxpy expressions
+        Lyapunov variable (n x n), ``W = K X`` (m x n) and the bound ``Z`` (p2 x p2, symmetric).
+
+    Returns
+    -------
+    list of cvxpy constraints
+        ``(A X + B W) + (.)' + Bw Bw' < 0`` (``X`` bounds the controllability Gramian from ``Bw =
+        [D, B]``, :func:`h2_inputs`) and ``Z > (E X + F W) X^-1 (.)'``.
+    """
+    A, B, D = plant[0], plant[1], plant[2]
+    n, p2 = A.shape[0], E.shape[0]
+    M = A @ X + B @ W
+    Bw = h2_inputs(B, D)
+    q = Bw.shape[1]
+    gramian = cp.bmat([[M + M.T, Bw], [Bw.T, -np.eye(q)]])
+    output = cp.bmat([[Z, E @ X + F @ W], [(E @ X + F @ W).T, X]])
+    return [
+        (gramian + gramian.T) / 2 << -LMI_MARGIN * np.eye(n + q),
+        (output + output.T) / 2 >> LMI_MARGIN * np.eye(p2 + n),
+    ]
+
+
+def pole_band_constraints(plant, X, W, band):
+    """LMIs placing every eigenvalue of ``A + B W X^-1`` in ``re_min < Re s < re_max`` (two half-planes).
+
+    Parameters
+    ----------
+    plant : tuple of numpy.ndarray
+        ``(A, B, D, C, H)`` (:func:`millsim.control.hinf.validated_plant`).
+    X, W : cvxpy expressions
+        Lyapunov variable and ``W = K X``, shared with the other LMIs of the design.
+    band : tuple of float
+        ``(re_min, re_max)`` in 1/s, ``re_min < re_max < 0``.
+
+    Returns
+    -------
+    list of cvxpy constraints
+        ``He(M) - 2 re_max X < 0`` and ``He(M) - 2 re_min X > 0`` with ``M = A X + B W``, halved.
+    """
+    A, B = plant[0], plant[1]
+    n = A.shape[0]
+    M = A @ X + B @ W
+    re_min, re_max = band
+    return [
+        (M + M.T) / 2 - re_max * X << -LMI_MARGIN * np.eye(n),  # Re s < re_max
+        (M + M.T) / 2 - re_min * X >> LMI_MARGIN * np.eye(n),  # Re s > re_min
+    ]
 
 
 def _require_certified(gamma, gamma_max, h2, h2_bound, poles, band):

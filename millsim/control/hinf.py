@@ -19,8 +19,8 @@ import numpy as np
 from millsim.control.norms import hinf_norm
 from millsim.errors import SynthesisError
 
-# Margin that turns the strict inequalities of Lemma 1 into the non-strict ones a solver accepts.
-_LMI_MARGIN = 1e-7
+# Margin that turns the strict inequalities of the LMIs into the non-strict ones a solver accepts.
+LMI_MARGIN = 1e-7
 # Slack allowed between the certified bound sqrt(rho) and the measured norm before the solver's
 # answer is distrusted (interior-point solutions violate constraints by about the solver tolerance).
 _CERTIFICATE_RTOL = 1e-3
@@ -100,7 +100,7 @@ def closed_loop(A, B, D, C, H, K):
     >>> round(hinf_norm(loop.A, loop.B, loop.C), 6)  # sqrt(5) / |j w + 2|, largest at w = 0
     1.118034
     """
-    A, B, D, C, H = _validated_plant(A, B, D, C, H)
+    A, B, D, C, H = validated_plant(A, B, D, C, H)
     K = np.asarray(K, dtype=float)
     if K.shape != (B.shape[1], A.shape[0]):
         raise SynthesisError(f"K has shape {K.shape}, expected {(B.shape[1], A.shape[0])}")
@@ -133,8 +133,8 @@ def synthesize_hinf(A, B, D, C, H, *, gamma_tolerance=0.001, solver="CLARABEL"):
     """
     if not gamma_tolerance > 0.0:
         raise SynthesisError(f"gamma_tolerance = {gamma_tolerance}, must be > 0")
-    plant = _validated_plant(A, B, D, C, H)
-    rho_opt = _minimise_rho(plant, solver)
+    plant = validated_plant(A, B, D, C, H)
+    rho_opt = minimise_rho(plant, solver)
     rho_cap = (1.0 + gamma_tolerance) ** 2 * rho_opt
     K, status = _minimise_gain_bound(plant, rho_cap, solver)
     loop = closed_loop(*plant, K)
@@ -157,7 +157,7 @@ def _require_certificate_holds(gamma, rho_cap):
         )
 
 
-def _validated_plant(A, B, D, C, H):
+def validated_plant(A, B, D, C, H):
     """Return the plant of eqs (18)-(19) as float arrays, refusing inconsistent shapes."""
     A, B, D, C, H = (np.atleast_2d(np.asarray(M, dtype=float)) for M in (A, B, D, C, H))
     n, m, p = A.shape[0], B.shape[1], C.shape[0]
@@ -168,8 +168,24 @@ def _validated_plant(A, B, D, C, H):
     return A, B, D, C, H
 
 
-def _lemma1_constraints(plant, X, W, rho):
-    """Constraints (i) and (ii) of Lemma 1, with a margin standing in for strictness."""
+def lemma1_constraints(plant, X, W, rho):
+    """Constraints (i) and (ii) of Lemma 1, with a margin standing in for strictness.
+
+    Parameters
+    ----------
+    plant : tuple of numpy.ndarray
+        ``(A, B, D, C, H)`` of eqs (18)-(19), as :func:`validated_plant` returns it.
+    X, W : cvxpy expressions
+        The Lyapunov variable ``X`` (n x n, symmetric) and ``W = K X`` (m x n); any affine expressions of
+        those shapes, so a caller can impose structure on them.
+    rho : cvxpy expression or float
+        The bound ``gamma^2`` on ``||T_zw||_inf^2``: a variable to minimise, or a fixed number.
+
+    Returns
+    -------
+    list of cvxpy constraints
+        The bounded-real LMI and ``X > 0``.
+    """
     A, B, D, C, H = plant
     n, q, p = A.shape[0], D.shape[1], C.shape[0]
     AXBW = A @ X + B @ W
@@ -183,17 +199,17 @@ def _lemma1_constraints(plant, X, W, rho):
     )
     lmi = (lmi + lmi.T) / 2  # symmetric by construction; said explicitly so cvxpy sees it too
     size = n + q + p
-    return [lmi << -_LMI_MARGIN * np.eye(size), X >> _LMI_MARGIN * np.eye(n)]
+    return [lmi << -LMI_MARGIN * np.eye(size), X >> LMI_MARGIN * np.eye(n)]
 
 
-def _lmi_variables(plant):
-    """Decision variables ``(X, W, rho)`` of Lemma 1."""
+def lmi_variables(plant):
+    """Decision variables ``(X, W, rho)`` of Lemma 1 for ``plant``: ``X`` symmetric n x n, ``W`` m x n."""
     n, m = plant[1].shape
     return cp.Variable((n, n), symmetric=True), cp.Variable((m, n)), cp.Variable()
 
 
-def _solve(problem, solver, stage):
-    """Solve and return the status, or raise a one-line SynthesisError."""
+def solve_problem(problem, solver, stage):
+    """Solve a cvxpy problem and return its status, or raise a one-line SynthesisError naming ``stage``."""
     try:
         problem.solve(solver=solver)
     except cp.SolverError as error:
@@ -204,11 +220,11 @@ def _solve(problem, solver, stage):
     return problem.status
 
 
-def _minimise_rho(plant, solver):
-    """``rho*`` of Lemma 1: the square of the optimal index gamma* of eq (20)."""
-    X, W, rho = _lmi_variables(plant)
-    problem = cp.Problem(cp.Minimize(rho), _lemma1_constraints(plant, X, W, rho))
-    _solve(problem, solver, "Lemma 1 min rho")
+def minimise_rho(plant, solver="CLARABEL"):
+    """``rho*`` of Lemma 1 for ``plant`` (:func:`validated_plant`): the square of gamma* of eq (20)."""
+    X, W, rho = lmi_variables(plant)
+    problem = cp.Problem(cp.Minimize(rho), lemma1_constraints(plant, X, W, rho))
+    solve_problem(problem, solver, "Lemma 1 min rho")
     return float(rho.value)
 
 
@@ -218,7 +234,7 @@ def _minimise_gain_bound(plant, rho_cap, solver):
     ``X >= I / kappa_x`` and ``W^T W <= kappa_w I`` (both Schur complements, so linear in the
     variables) give ``||K||_2 <= kappa_x sqrt(kappa_w)``; their sum is minimised as a convex proxy.
     """
-    X, W, rho = _lmi_variables(plant)
+    X, W, rho = lmi_variables(plant)
     n, m = plant[1].shape
     kappa_x, kappa_w = cp.Variable(), cp.Variable()
     bounds = [
@@ -226,8 +242,8 @@ def _minimise_gain_bound(plant, rho_cap, solver):
         cp.bmat([[kappa_x * np.eye(n), np.eye(n)], [np.eye(n), X]]) >> 0,
         cp.bmat([[kappa_w * np.eye(n), W.T], [W, np.eye(m)]]) >> 0,
     ]
-    constraints = _lemma1_constraints(plant, X, W, rho) + bounds
+    constraints = lemma1_constraints(plant, X, W, rho) + bounds
     problem = cp.Problem(cp.Minimize(kappa_x + kappa_w), constraints)
-    status = _solve(problem, solver, "Lemma 1 gain bound")
+    status = solve_problem(problem, solver, "Lemma 1 gain bound")
     K = np.linalg.solve(X.value, W.value.T).T  # W X^-1 with X symmetric
     return K, status
