@@ -2,9 +2,8 @@
 
 from pathlib import Path
 
-import numpy as np
-
 from millsim.control.base import design_controller
+from millsim.control.figures import design_figures
 from millsim.errors import ScheduleError
 from millsim.params import entry_thickness_per_stand
 from millsim.physics.linearize import looper_model, mill_model
@@ -13,6 +12,9 @@ from millsim.runner import compare_controllers
 from millsim.scenario import load_coil_schedules, load_scenario, resolve_schedule_path
 from millsim.schedule import Schedule, load_schedule, to_params
 from millsim.units import DEG, KNM, MM, MPA
+
+# what the mixed H2/H-infinity designs report besides the figures every controller has
+MIXED_DESIGN_FIGURES = ("h2_norm", "h2_bound", "gamma_max", "pole_band_per_s")
 
 
 def _looper_linear_model(schedule: Schedule, looper: int, at: str):
@@ -40,21 +42,32 @@ def linear_model_report(schedule_path, looper: int | None, at: str = "auto") -> 
 
 
 def synthesis_report(schedule_path, looper: int, at: str = "auto", controller: str = "hinf") -> dict:
+    """``millsim synth --json``: controller ``controller`` for one looper and its figures, the same for every
+    name (:func:`millsim.control.figures.design_figures`); the mixed designs add their H2 norm and bound."""
     schedule = load_schedule(schedule_path)
     model, point = _looper_linear_model(schedule, looper, at)
     c = design_controller(controller, model)
-    poles = np.linalg.eigvals(model.A + model.B @ c.K)
-    poles = poles[np.lexsort((poles.imag, poles.real))]
-    return {
+    figures = design_figures(model, c)
+    report = {
         "controller": c.name,
         "looper": looper,
         "operating_point": point,
+        "gamma": figures.gamma,
+        **({"gamma_undefined": figures.gamma_undefined} if figures.gamma is None else {}),
         "gamma_opt": c.gamma_opt,
-        "gamma": c.gamma,
+        "max_abs_K": figures.max_abs_K,
+        "spectral_radius_delay_1": figures.spectral_radius_delay_1,
+        "control_period_s": figures.period_s,
         "K": c.K.tolist(),
-        "poles": [[float(z.real), float(z.imag)] for z in poles],
-        "units": {"K": "rows (T_u_ref kN*m, V_R_ref cm/s) per state in the paper's units"},
+        "poles": [[float(z.real), float(z.imag)] for z in figures.poles],
     }
+    report.update({k: c.details[k] for k in MIXED_DESIGN_FIGURES if k in c.details})
+    report["units"] = {
+        "K": "rows (T_u_ref kN*m, V_R_ref cm/s) per state in the paper's units",
+        "poles": "[real, imaginary] in 1/s",
+        "gamma": "||T_zw||_inf on the paper's z (eq 24 weights), Hamiltonian bisection, for every controller",
+    }
+    return report
 
 
 def simulate_report(scenario_path, controllers: list[str] | None = None):

@@ -14,7 +14,7 @@ from millsim.errors import MillsimError
 from services.archive.export import export_csv
 from services.archive.reader import archive_info
 from services.shipped import BASELINES_DIR, SCENARIOS_DIR, schedule_file
-from services.tables import format_kpi_report, format_linear_model, format_trim_table
+from services.tables import format_kpi_report, format_linear_model, format_synthesis, format_trim_table
 
 
 def _print_json(obj) -> None:
@@ -35,12 +35,7 @@ def cmd_synth(args) -> None:
     from services.analysis import synthesis_report
 
     report = synthesis_report(schedule_file(args.schedule), args.looper, args.at, args.controller)
-    if args.json:
-        _print_json(report)
-    else:
-        print(f"gamma_opt = {report['gamma_opt']:.5f}, gamma = {report['gamma']:.5f}")
-        for row in report["K"]:
-            print("  ".join(f"{v:8.4f}" for v in row))
+    print(json.dumps(report, allow_nan=False) if args.json else format_synthesis(report))
 
 
 def cmd_simulate(args) -> None:
@@ -111,11 +106,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_linearize)
 
-    p = sub.add_parser("synth", help="H-infinity state feedback for one looper (Lemma 1)")
+    p = sub.add_parser("synth", help="design one looper's controller and measure it (gamma, poles, delay margin)")
     p.add_argument("schedule")
     p.add_argument("--looper", type=int, required=True)
     p.add_argument("--at", choices=("auto", "printed", "trim"), default="auto")
-    p.add_argument("--controller", default="hinf")
+    p.add_argument("--controller", default="hinf", help="any controller name (pid, hinf, h2hinf, ismc-h2hinf, ...)")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_synth)
 

@@ -52,3 +52,28 @@ def format_linear_model(report: dict) -> str:
     states = report["states"]
     rows = [[s] + [f"{v:.4g}" for v in row] for s, row in zip(states, report["A"])]
     return f"A ({report['operating_point']}):\n" + _table(["state", *states], rows)
+
+
+def _figure(value, spec: str) -> str:
+    return "-" if value is None else format(value, spec)
+
+
+def format_synthesis(report: dict) -> str:
+    """``millsim synth`` for a terminal: the figures every controller has, the mixed design's, then K."""
+    poles = [re for re, _ in report["poles"]]
+    lines = [
+        f"{report['controller']} at looper {report['looper']} ({report['operating_point']} operating point)",
+        f"gamma = {_figure(report['gamma'], '.5f')} (||T_zw||_inf on the paper's z), "
+        f"gamma_opt = {_figure(report['gamma_opt'], '.5f')}",
+        f"max|K| = {report['max_abs_K']:.4g}, poles' real parts in [{min(poles):.4g}, {max(poles):.4g}] 1/s, "
+        f"spectral radius with one period of delay {report['spectral_radius_delay_1']:.6f}",
+    ]
+    if report.get("gamma_undefined"):
+        lines.append(f"gamma undefined: {report['gamma_undefined']}")
+    if "h2_norm" in report:
+        lines.append(
+            f"h2_norm = {report['h2_norm']:.5g} (bound {report['h2_bound']:.5g}), gamma_max = {report['gamma_max']:.5g}"
+        )
+    lines.append("K:")
+    lines += ["  ".join(f"{v:9.4f}" for v in row) for row in report["K"]]
+    return "\n".join(lines)
