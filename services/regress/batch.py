@@ -11,6 +11,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from millsim.control.pid import PID_SCHEMES
+from millsim.runner import scenario_options
 from millsim.schedule import schedule_hash, to_params
 from services.regress.results import CaseResult, DesignOutcome
 from services.regress.suite import Case
@@ -40,13 +41,14 @@ class BatchRun:
 def design_tasks(case: Case) -> dict[tuple, DesignTask]:
     """The designs a case's run starts with, keyed by what makes them distinct (as the design cache does)."""
     scenario = case.scenario
+    options = scenario_options(scenario, case.options)  # what run_scenario designs with: its design section too
     tasks = {}
     for schedule in (case.schedule, *case.coil_schedules.values()):
         numbers = [scenario.looper] if scenario.looper is not None else to_params(schedule).looper_numbers
         for n in numbers:
             name = case.controller_set.for_looper(n)
-            key = (schedule_hash(schedule), scenario.looper, n, name, case.options)
-            tasks[key] = DesignTask(scenario, schedule, n, name, case.options)
+            key = (schedule_hash(schedule), scenario.looper, n, name, options)
+            tasks[key] = DesignTask(scenario, schedule, n, name, options)
     return tasks
 
 

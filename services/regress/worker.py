@@ -35,7 +35,8 @@ FLOW_STRESS_PER_RESISTANCE = 1 / PLANE_STRAIN_FACTOR
 
 @dataclass(frozen=True)
 class DesignTask:
-    """One controller design: looper ``number`` of the mill a scenario builds from ``schedule``."""
+    """One controller design: looper ``number`` of the mill a scenario builds from ``schedule``, with ``options``
+    as the case's run designs it (the scenario's ``design`` section applied: ``runner.scenario_options``)."""
 
     scenario: Scenario
     schedule: Schedule

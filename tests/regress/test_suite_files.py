@@ -128,3 +128,22 @@ def test_ismc_rho_is_a_flag_of_millsim_regress_and_never_rewrites_baselines(tmp_
     assert args.ismc_rho == 0.0
     with pytest.raises(MillsimError, match=r"^update_baselines: refused with --ismc-rho"):
         regress(args)
+
+
+def test_the_designs_made_before_the_runs_are_the_ones_the_runs_use(suite_dir, monkeypatch):
+    """A scenario's ``design`` section reaches the pre-designs, so the cases find their designs in the cache;
+    two scenarios that differ only there need two designs, not one."""
+    from millsim.runner import scenario_options
+    from services.regress import worker
+    from services.regress.batch import design_tasks
+
+    docs = [isolated_doc(f"p{p:g}", controllers=["h2hinf"], design={"h2_weight_p": p}) for p in (10.0, 30.0)]
+    entries = load_suite([write_scenario(suite_dir, doc) for doc in docs])
+    cases = [cases_of(entry)[0] for entry in entries]
+    tasks = [task for case in cases for task in design_tasks(case).values()]
+    assert [t.options.h2_weight_p for t in tasks] == [10.0, 30.0]
+    used = []
+    monkeypatch.setattr(worker, "design_looper", lambda p, number, name, options: used.append(options))
+    for case, task in zip(cases, tasks):
+        assert worker.design_task(task).error == ""
+        assert used[-1] == scenario_options(case.scenario, case.options)
