@@ -157,8 +157,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--ismc-rho",
         type=float,
         metavar="RHO",
-        help="override rho of every ismc-hinf design; 0 switches the sliding-mode term off, a deliberately "
-        "worse controller that shows the suite catching a regression (baselines are not updated)",
+        help="override rho of every sliding design (ismc-hinf, ismc-h2hinf); 0 switches the sliding-mode term off, "
+        "a deliberately worse controller that shows the suite catching a regression (baselines are not updated)",
     )
     p.set_defaults(func=cmd_regress)
     return parser

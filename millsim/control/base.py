@@ -185,6 +185,8 @@ DESIGNERS: Mapping[str, Designer] = MappingProxyType(
     }
 )
 CONTROLLERS = tuple(DESIGNERS)
+# the designs with the integral sliding-mode term, the only ones rho and epsilon act in
+SLIDING_CONTROLLERS = frozenset({"ismc-hinf", "ismc-h2hinf"})
 
 
 def check_controller_name(name: str) -> str:

@@ -8,7 +8,7 @@ import re
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
-from millsim.control.base import ControllerOptions
+from millsim.control.base import SLIDING_CONTROLLERS, ControllerOptions
 from millsim.errors import MillsimError
 from millsim.runner import seeds_of
 from millsim.scenario import (
@@ -100,7 +100,7 @@ def load_entry(path: Path) -> SuiteScenario:
 
 
 def cases_of(entry: SuiteScenario, ismc_rho: float | None = None) -> list[Case]:
-    """Every controller set x seed of a loaded scenario; ``ismc_rho`` overrides rho where ismc-hinf runs."""
+    """Every controller set x seed of a loaded scenario; ``ismc_rho`` overrides rho where a sliding design runs."""
     if entry.error:
         return []
     scenario = entry.scenario
@@ -122,10 +122,10 @@ def cases_of(entry: SuiteScenario, ismc_rho: float | None = None) -> list[Case]:
 
 
 def _options(scenario: Scenario, controller_set: ControllerSet, ismc_rho: float | None) -> ControllerOptions:
-    # rho only acts in ismc-hinf; other cases keep the default options, so their cached designs stay valid
+    # rho only acts in the sliding designs; other cases keep the default options, so their cached designs stay valid
     names = {controller_set.default, *controller_set.loopers.values()} | {
         ev.controller for ev in scenario.events if ev.kind == "controller"
     }
-    if ismc_rho is None or "ismc-hinf" not in names:
+    if ismc_rho is None or not names & SLIDING_CONTROLLERS:
         return ControllerOptions()
     return replace(ControllerOptions(), rho=ismc_rho)

@@ -22,7 +22,7 @@ def looper4_model(paper_params):
 def test_every_registered_name_designs_a_controller_of_that_name(name, looper4_model):
     controller = base.design_controller(name, looper4_model)
     assert controller.name == name and controller.K.shape == (2, 7)
-    assert controller.sliding == name.startswith("ismc-")
+    assert controller.sliding == (name in base.SLIDING_CONTROLLERS)
     live = [i for i in range(7) if not (name == "pid-angle-only" and i == 3)]  # p: a pure integrator it ignores
     closed = (looper4_model.A + looper4_model.B @ controller.K)[np.ix_(live, live)]
     assert np.linalg.eigvals(closed).real.max() < 0.0
