@@ -1,8 +1,11 @@
 """Scenario files: which schedule, which controllers, and the disturbances and events, as data.
 
 A disturbance drives one channel (its unit is in its name) on some loopers or stands with a signal
-that starts at ``start_s``. Events happen at ``time_s``: setpoint steps, controller switches and
-faults. Noise is seeded per channel from the scenario seed, so a run is reproducible wherever it runs.
+that starts at ``start_s``. A signal's clock reads the time since its ``start_s`` (``time_origin: start``,
+the default: a sine of phase 0 starts at 0 whenever it starts), or the scenario's own time
+(``time_origin: absolute``: the paper's formulas such as ``sin(10 t + 3)``, written in absolute time, keep
+their phase when they start at t = 1 s). Events happen at ``time_s``: setpoint steps, controller switches
+and faults. Noise is seeded per channel from the scenario seed, so a run is reproducible wherever it runs.
 """
 
 from pathlib import Path
@@ -88,6 +91,7 @@ class Disturbance(_Model):
     loopers: Literal["all"] | list[int] | None = None
     stands: Literal["all"] | list[str] | None = None
     start_s: float = Field(0.0, ge=0)
+    time_origin: Literal["start", "absolute"] = "start"  # what t = 0 of the signal is (module docstring)
     signal: Signal
 
     @model_validator(mode="after")

@@ -33,7 +33,8 @@ SI_PER_CHANNEL_UNIT = {
 class _Channel:
     columns: list[int]  # one signal added to each of these columns
     start_s: float
-    values: Callable[[np.ndarray], np.ndarray]  # elapsed time since start -> SI value
+    clock_origin_s: float  # the time at which the signal's own clock reads 0 (start_s, or 0 if absolute)
+    values: Callable[[np.ndarray], np.ndarray]  # the signal's clock -> SI value
 
 
 class DisturbanceTable:
@@ -54,7 +55,7 @@ class DisturbanceTable:
         for ch in self.channels:
             first = int(np.searchsorted(t, ch.start_s - 1e-12))  # t ascends: the active periods are a tail
             if first < t.size:
-                out[first:, ch.columns] += ch.values(t[first:] - ch.start_s)[:, None]
+                out[first:, ch.columns] += ch.values(t[first:] - ch.clock_origin_s)[:, None]
         return out
 
 
@@ -99,6 +100,7 @@ def _compile(index, dist, scenario, p, op, layout, seed) -> list[_Channel]:
             _Channel(
                 [_column(layout, dist.channel, target) for target in group],
                 dist.start_s,
+                dist.start_s if dist.time_origin == "start" else 0.0,
                 _scaled(fn, scale),
             )
         )

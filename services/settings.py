@@ -23,6 +23,9 @@ from services.bus.zenoh_bus import DEFAULT_LISTEN
 from services.shipped import DEFAULT_SCHEDULE
 
 LIVE_CONTROL_PERIOD_S = 1e-3  # the live mill samples its controllers at the paper's 1 kHz
+# the live mill's controller unless told otherwise: the best design stable with a period of computation delay at
+# every looper of every shipped schedule (README, "Which controller the live mill runs")
+LIVE_CONTROLLER = "ismc-h2hinf"
 
 
 class SettingsError(MillsimError):
@@ -60,7 +63,7 @@ class Settings(BaseSettings):
     zenoh_config: Path | None = None
     mill: str = Field("hsm", pattern=r"^[A-Za-z0-9_\-]+$")
     schedule: Path = DEFAULT_SCHEDULE
-    controller: str = "ismc-hinf"
+    controller: str = LIVE_CONTROLLER
     archive_dir: Path = Path("runs")
     live_archive: bool = True
     live_archive_rate_hz: float = Field(100.0, gt=0, le=1000)

@@ -5,12 +5,13 @@ description: "paper-table2 schedule, section-5 disturbances on all loopers, loop
 schedule: paper-table2.yaml
 duration_s: 12.0
 record_every: 10
-controllers: [hinf, ismc-hinf]
+controllers: [hinf, ismc-hinf, h2hinf, ismc-h2hinf]
 events:
   - {kind: angle-sensor-loss, time_s: 3.0, looper: 3}
 disturbances:
-  # section 5 of the paper on every looper: w_xi = -0.4 - 0.4 (sin(10 t + 3) + sin(7 t)) cm/s,
-  # w_omega = 0.2 sin(20 t) kN*m, band-limited white noise in [-0.5, 0.5] on both actuator references
+  # section 5 of the paper on every looper: w_xi = -0.4 - 0.4 (sin(10 tau + 3) + sin(7 tau)) cm/s,
+  # w_omega = 0.2 sin(20 tau) kN*m, band-limited white noise in [-0.5, 0.5] on both actuator references;
+  # tau = t - start_s, the time since each signal starts (time_origin: start, the default)
   - {channel: w_xi_cm_s, loopers: all, start_s: 1.0, signal: {kind: constant, value: -0.4}}
   - {channel: w_xi_cm_s, loopers: all, start_s: 1.0, signal: {kind: sine, amplitude: -0.4, frequency_rad_s: 10.0, phase_rad: 3.0}}
   - {channel: w_xi_cm_s, loopers: all, start_s: 1.0, signal: {kind: sine, amplitude: -0.4, frequency_rad_s: 7.0}}

@@ -5,7 +5,7 @@ description: "thin coil, then a medium coil from t = 6 s; actuator noise in [-0.
 schedule: thin.yaml
 duration_s: 12.0
 record_every: 10
-controllers: [hinf, ismc-hinf]
+controllers: [hinf, ismc-hinf, h2hinf, ismc-h2hinf]
 disturbances:
   - {channel: e_t_knm, loopers: all, start_s: 1.0, signal: {kind: noise, low: -0.5, high: 0.5, sample_period_s: 0.01}}
   - {channel: e_v_cm_s, loopers: all, start_s: 1.0, signal: {kind: noise, low: -0.5, high: 0.5, sample_period_s: 0.01}}

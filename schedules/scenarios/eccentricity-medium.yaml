@@ -6,6 +6,6 @@ description: "medium schedule, 0.01 mm roll eccentricity on every stand's exit g
 schedule: medium.yaml
 duration_s: 12.0
 record_every: 10
-controllers: [hinf, ismc-hinf]
+controllers: [hinf, ismc-hinf, h2hinf, ismc-h2hinf]
 disturbances:
   - {channel: exit_thickness_mm, stands: all, start_s: 1.0, signal: {kind: eccentricity, amplitude: 0.01}}

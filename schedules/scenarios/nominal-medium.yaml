@@ -6,4 +6,4 @@ schedule: medium.yaml
 duration_s: 8.0
 record_every: 10
 kpi_window_start_s: 0.0
-controllers: [hinf, ismc-hinf]
+controllers: [hinf, ismc-hinf, h2hinf, ismc-h2hinf]

@@ -6,7 +6,7 @@ schedule: paper-table2.yaml
 duration_s: 12.0
 record_every: 10
 kpi_window_start_s: 2.0
-controllers: [hinf, ismc-hinf]
+controllers: [hinf, ismc-hinf, h2hinf, ismc-h2hinf]
 events:
   - {kind: setpoint, time_s: 2.0, looper: 2, theta_deg: 24.0}
   - {kind: setpoint, time_s: 5.0, looper: 4, sigma_mpa: 9.0}

@@ -6,7 +6,7 @@ description: "thick schedule, skid marks every 3 s (0.6 s wide): +15 MPa deforma
 schedule: thick.yaml
 duration_s: 16.0
 record_every: 10
-controllers: [hinf, ismc-hinf]
+controllers: [hinf, ismc-hinf, h2hinf, ismc-h2hinf]
 disturbances:
   - {channel: deformation_resistance_mpa, stands: all, start_s: 0.5, signal: {kind: skid-marks, amplitude: 15.0, period_s: 3.0, width_s: 0.6}}
   - {channel: exit_thickness_mm, stands: all, start_s: 0.5, signal: {kind: skid-marks, amplitude: 0.02, period_s: 3.0, width_s: 0.6}}

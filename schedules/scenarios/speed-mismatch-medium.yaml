@@ -5,7 +5,7 @@ description: "medium schedule, constant speed error +2 cm/s on F2 and -1.5 cm/s 
 schedule: medium.yaml
 duration_s: 12.0
 record_every: 10
-controllers: [hinf, ismc-hinf]
+controllers: [hinf, ismc-hinf, h2hinf, ismc-h2hinf]
 disturbances:
   - {channel: e_v_cm_s, stands: [F2], start_s: 1.0, signal: {kind: constant, value: 2.0}}
   - {channel: e_v_cm_s, stands: [F5], start_s: 1.0, signal: {kind: constant, value: -1.5}}

@@ -5,6 +5,7 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from millsim.control.base import CONTROLLERS
+from services.settings import LIVE_CONTROLLER
 
 ControllerName = Literal[CONTROLLERS]  # type: ignore[valid-type]
 
@@ -73,7 +74,7 @@ class CoilChange(_Request):
 
     schedule_id: str | None = Field(None, description="id from POST /schedules, or a file name in schedules/")
     schedule: dict[str, Any] | None = Field(None, description="an inline schedule document")
-    controller: ControllerName = "ismc-hinf"
+    controller: ControllerName = LIVE_CONTROLLER
     loopers: dict[int, ControllerName] = Field(default_factory=dict, description="controller overrides by looper")
 
     @model_validator(mode="after")

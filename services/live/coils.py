@@ -27,7 +27,7 @@ class CoilPlan:
     schedule: Schedule
     schedule_id: str
     document: dict
-    controller: str = "ismc-hinf"
+    controller: str
     loopers: dict[int, str] = field(default_factory=dict)  # overrides of ``controller`` by looper number
 
     def controller_for(self, number: int) -> str:

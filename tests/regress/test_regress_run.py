@@ -89,19 +89,30 @@ def _copy_suite(names, suite_dir):
 
 
 def test_worsened_ismc_fails_where_it_matters_and_names_the_loopers(suite_dir, tmp_path, pool):
-    """rho = 0 switches the sliding-mode term off: the matched speed errors of F2 and F5 come through."""
-    _copy_suite(["speed-mismatch-medium", "nominal-medium"], suite_dir)
+    """rho = 0 switches the sliding-mode term off: the matched speed errors of F2 and F5 come through, and under
+    matched disturbances alone both sliding designs fail."""
+    _copy_suite(["speed-mismatch-medium", "nominal-medium", "matched-bias"], suite_dir)
     common = [str(suite_dir), "--baselines", str(SCHEDULES / "baselines")]
     assert regress(regress_args(*common, "--report", str(tmp_path / "as-is")), pool) == 0  # the baselines hold
     assert regress(regress_args(*common, "--report", str(tmp_path / "worse"), ismc_rho=0.0), pool) == 1
     summary = read_summary(tmp_path / "worse")
     assert summary["ismc_rho"] == 0.0
     status = {k: c["status"] for k, c in cases_by_key(summary).items()}
+    # the mixed design's deviations under the speed mismatch are below that baseline's absolute floors (0.005 deg,
+    # 0.005 MPa rms) with or without its sliding term: there the suite cannot see rho = 0
     assert status == {
         ("speed-mismatch-medium", "hinf/seed-0"): "pass",
         ("speed-mismatch-medium", "ismc-hinf/seed-0"): "fail",
+        ("speed-mismatch-medium", "h2hinf/seed-0"): "pass",
+        ("speed-mismatch-medium", "ismc-h2hinf/seed-0"): "pass",
         ("nominal-medium", "hinf/seed-0"): "pass",
         ("nominal-medium", "ismc-hinf/seed-0"): "pass",
+        ("nominal-medium", "h2hinf/seed-0"): "pass",
+        ("nominal-medium", "ismc-h2hinf/seed-0"): "pass",
+        # matched-bias gates its deviations to 0.0002 deg and MPa rms: there the mixed design's ISMC is seen
+        **{("matched-bias", f"{name}/seed-0"): "pass" for name in ("pid", "hinf", "h2hinf")},
+        ("matched-bias", "ismc-hinf/seed-0"): "fail",
+        ("matched-bias", "ismc-h2hinf/seed-0"): "fail",
     }
     regressions = cases_by_key(summary)["speed-mismatch-medium", "ismc-hinf/seed-0"]["regressions"]
     worse_sigma = {d["looper"] for d in regressions if d["kpi"] == "sigma_rms_mpa"}

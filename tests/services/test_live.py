@@ -21,6 +21,7 @@ from services.live.config import LiveConfig
 from services.live.mill import LiveMill
 from services.live.segments import prune_archives
 from services.schedule_store import ScheduleStore
+from services.settings import LIVE_CONTROLLER
 from services.shipped import SCHEDULES_DIR
 
 pytestmark = [pytest.mark.service, pytest.mark.timeout(120)]
@@ -70,7 +71,7 @@ def test_subscriber_sees_six_loopers_and_seven_stands_at_the_configured_rate(liv
         assert seqs == list(range(seqs[0], seqs[0] + len(seqs))), f"looper {n}: gaps in seq"
         times = [p["t"] for p in samples]
         assert max(b - a for a, b in itertools.pairwise(times)) == pytest.approx(1.0 / rate_hz)
-        assert samples[-1]["controller"] in ("ismc-hinf", "hinf")
+        assert samples[-1]["controller"] in (LIVE_CONTROLLER, "hinf")
     for n in range(1, 8):
         samples = [p for _, p in telemetry.of(keys.stand_telemetry(n, mill))]
         assert len(samples) >= 0.85 * 2.0 * rate_hz
@@ -206,7 +207,7 @@ def test_controller_switch_is_synthesized_off_the_loop_then_applied(live_server,
         what="controller_switched",
         poll_s=0.05,
     )
-    assert switched[-1]["controller"] == "hinf" and switched[-1]["previous"] == "ismc-hinf"
+    assert switched[-1]["controller"] == "hinf" and switched[-1]["previous"] == LIVE_CONTROLLER
     assert switched[-1]["gamma"] > 0
     t_switch = switched[-1]["t"]
     time.sleep(0.3)
