@@ -1,13 +1,15 @@
 """Every mixed H2/H-infinity design tried for issue 11, measured against the tuned PID in the same run:
 
-    .venv/bin/python benchmarks/mixed_designs.py [--json] [--only LABEL ...]
+    .venv/bin/python benchmarks/mixed_designs.py [--json] [--record] [--only LABEL ...]
 
 Each design is the default ``ControllerOptions`` with some fields changed. For each: on the paper's looper
-4 at its trim, the measured ``||T_zw||_inf`` on the paper's z, the H2 norm, the band of the closed-loop
-real parts, the largest gain, the spectral radius of the sampled loop with one and two periods of delay,
-and looper 4's theta rms / theta peak / sigma rms / sigma peak (deg, MPa) of ``ismc-h2hinf`` in the
+4 at its trim, the figures ``millsim synth`` reports (``millsim.control.figures.design_figures``: the
+measured ``||T_zw||_inf`` on the paper's z, the closed-loop poles, the largest gain, the spectral radius of
+the sampled loop with one period of delay), the H2 norm and the spectral radius with two periods; and
+looper 4's theta rms / theta peak / sigma rms / sigma peak (deg, MPa) and efforts of ``ismc-h2hinf`` in the
 nonlinear engine on paper-fig5 (mean over its 16 seeds) and matched-bias, with the worst ratio to the PID
-over those eight KPIs. The peers (pid, hinf, ismc-hinf) are measured first, the same way.
+over the eight deviation KPIs. The peers (pid, hinf, ismc-hinf) are measured first, the same way.
+``--record`` writes everything to docs/measurements/mixed-designs.json, which `make docs` renders.
 """
 
 import argparse
@@ -16,23 +18,31 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
-import numpy as np
-
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from millsim.control.base import PAPER_C, PAPER_H, ControllerOptions  # noqa: E402 - after the path insert
+from millsim.control.base import ControllerOptions  # noqa: E402 - after the path insert
 from millsim.control.delay import spectral_radius_delayed  # noqa: E402
-from millsim.control.hinf import closed_loop  # noqa: E402
-from millsim.control.norms import hinf_norm  # noqa: E402
+from millsim.control.figures import design_figures  # noqa: E402
 from millsim.physics.linearize import looper_model  # noqa: E402
 from millsim.physics.trim import isolated_looper, trim_mill  # noqa: E402
 from millsim.runner import compare_controllers, design_looper  # noqa: E402
 from millsim.scenario import load_scenario  # noqa: E402
 from millsim.schedule import load_schedule, to_params  # noqa: E402
+from services.docs.measurements import write_measurement  # noqa: E402
 
 KPIS = ("theta_rms_deg", "theta_peak_deg", "sigma_rms_mpa", "sigma_peak_mpa")
+EFFORTS = ("torque_effort_rms_knm", "speed_effort_rms_cm_s")
 SCENARIOS = ("paper-fig5", "matched-bias")
+DESIGN_FIELDS = (
+    "h2_weight_q",
+    "h2_weight_theta",
+    "h2_weight_p",
+    "h2_weight_sigma",
+    "h2_input_weight",
+    "gamma_max_factor",
+    "pole_band_per_s",
+)
 OLD = {"h2_weight_p": 1.0, "h2_input_weight": 0.1, "gamma_max_factor": 3.0}  # the first defaults tried
 
 # label -> fields changed from the defaults, in the order they were tried
@@ -91,45 +101,52 @@ def paper_looper_model(params):
     return looper_model(segment, op.x, op.u)
 
 
-def design_figures(params, name, options):
-    """Linear figures of one design on the paper's looper 4 at its trim."""
+def linear_figures(params, name, options):
+    """What ``millsim synth --at trim`` reports for one design on the paper's looper 4, and two periods of delay."""
     c = design_looper(params, 4, name, options)
     model = paper_looper_model(params)
-    loop = closed_loop(model.A, model.B, model.D, PAPER_C, PAPER_H, c.K)
-    poles = np.linalg.eigvals(loop.A).real
+    f = design_figures(model, c)
     return {
-        "gamma": hinf_norm(loop.A, loop.B, loop.C),
+        "gamma": f.gamma,
         "h2_norm": c.details.get("h2_norm"),
-        "pole_real_min_per_s": float(poles.min()),
-        "pole_real_max_per_s": float(poles.max()),
-        "max_abs_K": float(np.max(np.abs(c.K))),
-        "spectral_radius_delay_1": spectral_radius_delayed(model, c, 1e-3, 1),
-        "spectral_radius_delay_2": spectral_radius_delayed(model, c, 1e-3, 2),
+        "pole_real_min_per_s": f.fastest_pole_per_s,
+        "pole_real_max_per_s": f.slowest_pole_per_s,
+        "max_abs_K": f.max_abs_K,
+        "spectral_radius_delay_1": f.spectral_radius_delay_1,
+        "spectral_radius_delay_2": spectral_radius_delayed(model, c, f.period_s, 2),
     }
 
 
 def engine_kpis(name, options):
-    """Looper 4's deviation KPIs of controller ``name`` in each scenario."""
+    """Looper 4's deviation and effort KPIs of controller ``name`` in each scenario (None if the run failed)."""
     out = {}
     for scenario_name in SCENARIOS:
         scenario = load_scenario(ROOT / "schedules" / "scenarios" / f"{scenario_name}.yaml")
         scenario = scenario.model_copy(update={"controllers": [name]})
         schedule = load_schedule(ROOT / "schedules" / scenario.schedule)
         result = compare_controllers(scenario, schedule, options=options)["results"][name]
-        out[scenario_name] = [result["loopers"]["4"][k] for k in KPIS] if result["status"] == "ok" else None
+        ok = result["status"] == "ok"
+        out[scenario_name] = {k: result["loopers"]["4"][k] for k in KPIS + EFFORTS} if ok else None
     return out
 
 
 def measure(params, name, options, peer=None):
-    row = {"controller": name, **design_figures(params, name, options), "kpis": engine_kpis(name, options)}
+    row = {
+        "controller": name,
+        "options": {f: getattr(options, f) for f in DESIGN_FIELDS},
+        **linear_figures(params, name, options),
+        "kpis": engine_kpis(name, options),
+    }
     if peer is not None and all(row["kpis"].values()):
-        ratios = [m / p for s in SCENARIOS for m, p in zip(row["kpis"][s], peer["kpis"][s])]
-        row["worst_ratio_to_pid"] = max(ratios)
+        ratios = {(s, k): row["kpis"][s][k] / peer["kpis"][s][k] for s in SCENARIOS for k in KPIS}
+        (scenario, kpi), worst = max(ratios.items(), key=lambda item: item[1])
+        row.update(worst_ratio_to_pid=worst, worst_kpi=kpi, worst_scenario=scenario)
     return row
 
 
 def print_row(label, row):
-    kpi = " | ".join(" / ".join(f"{v:.4f}" for v in row["kpis"][s]) if row["kpis"][s] else "failed" for s in SCENARIOS)
+    deviations = lambda s: " / ".join(f"{row['kpis'][s][k]:.4f}" for k in KPIS) if row["kpis"][s] else "failed"
+    kpi = " | ".join(deviations(s) for s in SCENARIOS)
     worst = row.get("worst_ratio_to_pid")
     print(
         f"| {label} | {row['gamma']:.2f} | {row['h2_norm'] or float('nan'):.3f} | "
@@ -143,8 +160,11 @@ def print_row(label, row):
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json", action="store_true")
+    parser.add_argument("--record", action="store_true", help="write docs/measurements/mixed-designs.json")
     parser.add_argument("--only", nargs="+", metavar="LABEL", help="only these designs (labels as listed)")
     args = parser.parse_args()
+    if args.record and args.only:
+        parser.error("--record measures every design: do not combine it with --only")
     params = to_params(load_schedule(ROOT / "schedules" / "paper-table2.yaml"))
     defaults = ControllerOptions()
     rows = {}
@@ -166,6 +186,8 @@ def main():
             print_row(label, rows[label])
     if args.json:
         print(json.dumps(rows, indent=1))
+    if args.record:
+        write_measurement(ROOT, "mixed-designs", {"scenarios": list(SCENARIOS), "rows": rows})
 
 
 if __name__ == "__main__":

@@ -12,6 +12,8 @@ from millsim.units import DEG, MPA
 COLOURS = {
     "ismc-hinf": "tab:red",
     "hinf": "tab:blue",
+    "ismc-h2hinf": "tab:orange",
+    "h2hinf": "tab:purple",
     "pid": "tab:green",
     "pid-swapped": "tab:olive",
     "pid-angle-only": "tab:gray",

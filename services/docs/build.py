@@ -5,8 +5,9 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
+from services.docs.markdown import Section
 from services.docs.regions import DocsError, drift, regions, replace_regions
-from services.docs.sections import Section, readme_sections
+from services.docs.sections import readme_sections
 
 
 @dataclass(frozen=True)

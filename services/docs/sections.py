@@ -6,8 +6,6 @@ under docs/. Scenario tables keep the nightly baselines' KPI tolerances, so "the
 what "the regression passes" means.
 """
 
-from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
 from functools import cache
 from pathlib import Path
 
@@ -16,12 +14,19 @@ import numpy as np
 from millsim import paper
 from millsim.control.norms import hinf_norm
 from services.analysis import linear_model_report, simulate_report, synthesis_report, trim_table_rows
+from services.docs import findings
+from services.docs.control_sections import (
+    criterion_section,
+    delay_check_section,
+    mixed_defaults_section,
+    synth_controllers_section,
+)
+from services.docs.markdown import SOLVER, Section, number, table
 from services.docs.measurements import provenance, read_measurement
-from services.docs.regions import EXACT, Tolerance
+from services.docs.mixed_designs import mixed_designs_section
+from services.docs.regions import Tolerance
 from services.regress.baselines import DEFAULT_TOLERANCES
 from services.tables import format_trim_table
-
-SOLVER = Tolerance(rel=2e-3)  # interior-point solutions agree to about the solver's tolerance across versions
 
 KPI_HEADERS = {
     "theta_rms_deg": "θ rms (deg)",
@@ -32,28 +37,6 @@ KPI_HEADERS = {
     "hinf_index": "H∞ index",
 }
 KPI_TOLERANCES = {header: Tolerance(**DEFAULT_TOLERANCES[kpi]) for kpi, header in KPI_HEADERS.items()}
-
-
-@dataclass(frozen=True)
-class Section:
-    """One generated README region."""
-
-    name: str
-    render: Callable[[], str]
-    tolerance: Tolerance = EXACT
-    columns: Mapping[str, Tolerance] = field(default_factory=dict)
-    figure: Callable[[Path], None] | None = None
-
-
-def table(headers: list[str], rows: list[list[str]]) -> str:
-    """A Markdown table."""
-    lines = ["| " + " | ".join(headers) + " |", "|" + "---|" * len(headers)]
-    return "\n".join(lines + ["| " + " | ".join(row) + " |" for row in rows])
-
-
-def number(value: float | None, digits: int = 4, missing: str = "—") -> str:
-    """``digits`` significant digits; None (a figure that does not exist) as ``missing``."""
-    return missing if value is None else f"{value:.{digits}g}"
 
 
 def eq21_section(schedules: Path) -> Section:
@@ -101,20 +84,20 @@ def _simulated(path: Path):
     return simulate_report(path)
 
 
-def scenario_section(scenarios: Path, name: str, docs: Path) -> Section:
+def scenario_section(scenarios: Path, name: str, figure: bool = True) -> Section:
     path = scenarios / f"{name}.yaml"
 
     def render() -> str:
         report, _ = _simulated(path)
         return kpi_table(report)
 
-    def figure(out_dir: Path) -> None:
+    def draw(out_dir: Path) -> None:
         from services.plots import plot_runs  # matplotlib: only a build that draws pays for it
 
         report, runs = _simulated(path)
         plot_runs(runs, report["scenario"], out_dir / f"{name}.png")
 
-    return Section(f"scenario:{name}", render, columns=KPI_TOLERANCES, figure=figure)
+    return Section(f"scenario:{name}", render, columns=KPI_TOLERANCES, figure=draw if figure else None)
 
 
 def kpi_table(report: dict) -> str:
@@ -170,11 +153,28 @@ def engine_section(root: Path) -> Section:
 
 def readme_sections(root: Path) -> list[Section]:
     """Every generated region of the README, in the order they appear."""
-    schedules, docs = root / "schedules", root / "docs"
+    schedules = root / "schedules"
     scenarios = schedules / "scenarios"
+    report = lambda name: _simulated(scenarios / f"{name}.yaml")[0]
+    paper_looper = lambda: {name: report(name) for name in ("paper-fig5", "matched-bias")}
+    simulated = lambda path: _simulated(path)[0]
     return [
         eq21_section(schedules),
+        mixed_defaults_section(schedules),
         synth_section(schedules),
+        criterion_section(schedules, lambda: report("paper-fig5")),
+        synth_controllers_section(schedules),
+        delay_check_section(schedules, lambda: list(paper_looper().values())),
+        mixed_designs_section(root, paper_looper),
         schedule_check_section(schedules, "medium"),
-        *(scenario_section(scenarios, name, docs) for name in ("paper-fig5", "matched-bias", "plantwide-paper")),
+        scenario_section(scenarios, "paper-fig5"),
+        findings.paper_fig5_findings(scenarios / "paper-fig5.yaml", simulated),
+        scenario_section(scenarios, "paper-fig5-absolute", figure=False),
+        findings.absolute_time_findings(
+            scenarios / "paper-fig5.yaml", scenarios / "paper-fig5-absolute.yaml", simulated
+        ),
+        scenario_section(scenarios, "matched-bias"),
+        findings.matched_bias_findings(scenarios / "matched-bias.yaml", simulated),
+        scenario_section(scenarios, "plantwide-paper"),
+        findings.mixed_design_losses(scenarios, simulated),
     ]
