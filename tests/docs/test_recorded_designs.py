@@ -75,3 +75,11 @@ def test_the_recording_says_where_and_how_it_was_made(recording):
     assert set(recording["machine"]) >= {"cpu", "nproc", "cvxpy", "clarabel"}
     rows = recording["figures"]["rows"]
     assert json.dumps(rows[DEFAULT_ROW]["options"]) and rows[DEFAULT_ROW]["worst_ratio_to_pid"] < 1.0
+
+
+def test_plantwide_paper_shows_the_live_mills_controller_first():
+    from millsim.scenario import load_scenario
+    from services.settings import LIVE_CONTROLLER, Settings
+
+    scenario = load_scenario(SCHEDULES / "scenarios" / "plantwide-paper.yaml")
+    assert scenario.controller_sets()[0].default == LIVE_CONTROLLER == Settings().controller
