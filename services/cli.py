@@ -35,7 +35,10 @@ def cmd_synth(args) -> None:
     from services.analysis import synthesis_report
 
     report = synthesis_report(schedule_file(args.schedule), args.looper, args.at, args.controller)
-    print(json.dumps(report, allow_nan=False) if args.json else format_synthesis(report))
+    if args.json:
+        _print_json(report)
+    else:
+        print(format_synthesis(report))
 
 
 def cmd_simulate(args) -> None:
