@@ -14,7 +14,7 @@ from millsim.errors import MillsimError
 from services.archive.export import export_csv
 from services.archive.reader import archive_info
 from services.shipped import BASELINES_DIR, SCENARIOS_DIR, schedule_file
-from services.tables import format_kpi_report, format_linear_model, format_trim_table
+from services.tables import format_kpi_report, format_linear_model, format_synthesis, format_trim_table
 
 
 def _print_json(obj) -> None:
@@ -38,9 +38,7 @@ def cmd_synth(args) -> None:
     if args.json:
         _print_json(report)
     else:
-        print(f"gamma_opt = {report['gamma_opt']:.5f}, gamma = {report['gamma']:.5f}")
-        for row in report["K"]:
-            print("  ".join(f"{v:8.4f}" for v in row))
+        print(format_synthesis(report))
 
 
 def cmd_simulate(args) -> None:
@@ -111,11 +109,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_linearize)
 
-    p = sub.add_parser("synth", help="H-infinity state feedback for one looper (Lemma 1)")
+    p = sub.add_parser("synth", help="design one looper's controller and measure it (gamma, poles, delay margin)")
     p.add_argument("schedule")
     p.add_argument("--looper", type=int, required=True)
     p.add_argument("--at", choices=("auto", "printed", "trim"), default="auto")
-    p.add_argument("--controller", default="hinf")
+    p.add_argument("--controller", default="hinf", help="any controller name (pid, hinf, h2hinf, ismc-h2hinf, ...)")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_synth)
 
@@ -162,8 +160,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--ismc-rho",
         type=float,
         metavar="RHO",
-        help="override rho of every ismc-hinf design; 0 switches the sliding-mode term off, a deliberately "
-        "worse controller that shows the suite catching a regression (baselines are not updated)",
+        help="override rho of every sliding design (ismc-hinf, ismc-h2hinf); 0 switches the sliding-mode term off, "
+        "a deliberately worse controller that shows the suite catching a regression (baselines are not updated)",
     )
     p.set_defaults(func=cmd_regress)
     return parser
