@@ -12,6 +12,7 @@ import concurrent.futures as cf
 import logging
 
 from services.bus.zenoh_bus import ZenohBus
+from services.console.hub import ConsoleHub
 from services.live.coils import CoilPlan, DesignPool, design_coil
 from services.live.config import LiveConfig
 from services.live.mill import LiveMill
@@ -35,6 +36,10 @@ class Runtime:
         self.designer: DesignPool | None = None
         self.jobs: RunQueue | None = None
         self.default_schedule: StoredSchedule | None = None
+        self.console = ConsoleHub(
+            settings.record_every * LIVE_CONTROL_PERIOD_S, settings.console_rate_hz, settings.console_queue_frames
+        )
+        self.foxglove = None  # FoxgloveLive with --foxglove-listen
 
     def start(self) -> None:
         """Open in dependency order; a refusal (schedule, port, config) is one MillsimError line."""
@@ -60,7 +65,9 @@ class Runtime:
         except ValueError as exc:
             raise SettingsError(f"zenoh: {exc}") from None
         self.designer = DesignPool()
-        self.mill = LiveMill(live_config(s), self.bus, self.designer)
+        self.foxglove = open_foxglove(s)
+        taps = [self.console.offer] + ([self.foxglove.offer] if self.foxglove else [])
+        self.mill = LiveMill(live_config(s), self.bus, self.designer, taps)
         design = design_coil(plan)  # imports the synthesis stack: the heap is complete before it is frozen
         tune_for_real_time()  # before the mill rolls: the collection walks a million objects
         self.mill.start()
@@ -80,6 +87,7 @@ class Runtime:
     def close(self) -> None:
         for part, stop in (
             (self.mill, "close"),
+            (self.foxglove, "close"),
             (self.bus, "close"),
             (self.designer, "shutdown"),
             (self.jobs, "close"),
@@ -89,6 +97,19 @@ class Runtime:
                     getattr(part, stop)()
                 except Exception:  # noqa: BLE001 - stop the rest whatever one part does
                     _log.exception("stopping %s failed", type(part).__name__)
+
+
+def open_foxglove(s: Settings):
+    """The Foxglove WebSocket server ``--foxglove-listen`` asks for, or None; a refusal is one line."""
+    if s.foxglove_address is None:
+        return None
+    from services.foxglove_live import FoxgloveLive  # the SDK's native library only when it is asked for
+
+    host, port = s.foxglove_address
+    try:
+        return FoxgloveLive(host, port, s.mill)
+    except RuntimeError as exc:  # the SDK's FoxgloveError for a taken port or a bad host
+        raise SettingsError(f"setting foxglove_listen={s.foxglove_listen!r}: cannot listen: {exc}") from None
 
 
 def live_config(s: Settings) -> LiveConfig:

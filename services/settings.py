@@ -74,6 +74,10 @@ class Settings(BaseSettings):
     max_run_sim_s: float = Field(3600.0, gt=0)
     max_body_bytes: int = Field(1024 * 1024, ge=1024)
     api_token: SecretStr | None = None
+    console_rate_hz: float = Field(50.0, gt=0, le=1000)  # frames a second to each browser of the console
+    console_queue_frames: int = Field(64, ge=1, le=10000)  # per browser; a stalled one loses its oldest frames
+    foxglove_listen: str | None = Field(None, pattern=r"^[^\s:]+:\d{1,5}$")  # HOST:PORT; None: no Foxglove server
+    reports_dir: Path = Path("reports")  # GET /reports/latest serves the newest regression report under it
 
     @field_validator("zenoh_listen", "zenoh_connect", mode="before")
     @classmethod
@@ -85,6 +89,13 @@ class Settings(BaseSettings):
     def _controller(cls, value: str) -> str:
         if value not in CONTROLLERS:
             raise ValueError(f"unknown controller '{value}'; expected one of {', '.join(CONTROLLERS)}")
+        return value
+
+    @field_validator("foxglove_listen")
+    @classmethod
+    def _foxglove_port(cls, value: str | None) -> str | None:
+        if value is not None and not 0 <= int(value.rpartition(":")[2]) <= 65535:
+            raise ValueError("the port must be in 0..65535 (HOST:PORT, e.g. 127.0.0.1:8765)")
         return value
 
     @field_validator("api_token")
@@ -125,6 +136,14 @@ class Settings(BaseSettings):
             return None
         return [] if self.zenoh_resolved_mode == "client" else list(DEFAULT_LISTEN)
 
+    @property
+    def foxglove_address(self) -> tuple[str, int] | None:
+        """``(host, port)`` of the Foxglove WebSocket server, or None when it is off."""
+        if self.foxglove_listen is None:
+            return None
+        host, _, port = self.foxglove_listen.rpartition(":")
+        return host, int(port)
+
     def token(self) -> str | None:
         return None if self.api_token is None else self.api_token.get_secret_value()
 
@@ -147,6 +166,8 @@ SERVE_FLAGS = (
     "schedule",
     "archive_dir",
     "telemetry_rate_hz",
+    "foxglove_listen",
+    "reports_dir",
 )
 
 

@@ -14,7 +14,9 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 
 from millsim.errors import MillsimError
-from services.api.routes import mill, runs, schedules
+from services.api.offline_docs import install_offline_docs
+from services.api.routes import catalog, mill, probes, reports, runs, schedules
+from services.console.routes import install_console
 from services.live.mill import MillBusy
 from services.runs.queue import QueueFull, UnknownRun
 from services.runtime import Runtime
@@ -46,6 +48,8 @@ def create_app(settings: Settings, runtime: Runtime | None = None) -> FastAPI:
         title="millsim",
         version=metadata.version("millsim"),
         lifespan=lifespan,
+        docs_url=None,  # served by install_offline_docs, with local assets
+        redoc_url=None,
         description="Hot strip finishing mill simulator: the live mill, schedules and batch runs. "
         "Units are in the field names; every refusal is one line in `detail`.",
     )
@@ -55,6 +59,10 @@ def create_app(settings: Settings, runtime: Runtime | None = None) -> FastAPI:
     app.include_router(schedules.router)
     app.include_router(mill.router)
     app.include_router(runs.router)
+    for router in (probes.router, catalog.router, reports.router):
+        app.include_router(router)
+    install_offline_docs(app)
+    install_console(app)
     return app
 
 

@@ -178,3 +178,28 @@ class RunPublic(BaseModel):
     kpis: dict[str, Any] | None = Field(description="compare_controllers report: KPIs per controller set")
     channels: dict[str, int] = Field(description="archive topic -> message count")
     archive_url: str | None
+
+
+# --- probes and catalog ----------------------------------------------------------------------------------
+
+
+class Health(BaseModel):
+    status: Literal["ok"]
+    version: str
+    token_required: bool = Field(description="mutations need Authorization: Bearer <token>")
+
+
+class Readiness(BaseModel):
+    ready: bool
+    status: str = Field(description="the live mill's status (GET /mill/state)")
+    coil: int | None
+    reason: str | None = Field(description="why not ready, in one line")
+
+
+class ScenarioPublic(BaseModel):
+    name: str = Field(description="what POST /runs takes as scenario")
+    description: str
+    schedule: str
+    loopers: list[int] = Field(description="the loopers the scenario simulates")
+    controllers: list[str] = Field(description="labels of its controller sets")
+    duration_s: float

@@ -1,5 +1,7 @@
-"""The archive's record names and its JSON Schemas: one per message kind (looper and stand telemetry, events)."""
+"""The archive's record names and its JSON Schemas: one per message kind (looper and stand telemetry, events).
+The live Foxglove server advertises the same schemas, so one Foxglove layout reads both."""
 
+import json
 from typing import Any
 
 from services.bus import keys
@@ -72,3 +74,9 @@ SCHEMAS: dict[str, dict[str, Any]] = {
     },
 }
 KINDS = tuple(SCHEMAS)
+
+
+def schema_record(kind: str) -> tuple[str, str, bytes]:
+    """``(name, encoding, data)`` of the schema of ``kind``, as MCAP and the Foxglove protocol register it."""
+    schema = SCHEMAS[kind]
+    return schema["title"], "jsonschema", json.dumps(schema).encode()

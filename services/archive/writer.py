@@ -9,7 +9,6 @@ Examples
 
 from __future__ import annotations
 
-import json
 import logging
 import operator
 import os
@@ -23,7 +22,7 @@ from typing import IO, Any
 from mcap.writer import CompressionType, Writer
 
 from millsim.errors import MillsimError
-from services.archive.schemas import KINDS, LIBRARY, METADATA_NAME, SCHEMAS, STATS_METADATA_NAME
+from services.archive.schemas import KINDS, LIBRARY, METADATA_NAME, STATS_METADATA_NAME, schema_record
 from services.bus import codec
 
 _log = logging.getLogger(__name__)
@@ -148,7 +147,7 @@ class ArchiveWriter:
 
         The payload is encoded here (a snapshot; NaN raises ``ValueError`` naming the field).
         """
-        if kind not in SCHEMAS:
+        if kind not in KINDS:
             raise ValueError(f"message kind {kind!r} is not one of {KINDS}")
         known = self._topic_kinds.setdefault(topic, kind)
         if known != kind:
@@ -289,8 +288,6 @@ class _ChannelRegistry:
 
     def _schema_id(self, kind: str) -> int:
         if kind not in self._schema_ids:
-            schema = SCHEMAS[kind]
-            self._schema_ids[kind] = self._writer.register_schema(
-                name=schema["title"], encoding="jsonschema", data=json.dumps(schema).encode()
-            )
+            name, encoding, data = schema_record(kind)
+            self._schema_ids[kind] = self._writer.register_schema(name=name, encoding=encoding, data=data)
         return self._schema_ids[kind]

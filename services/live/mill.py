@@ -20,7 +20,7 @@ from millsim.sim.engine import STATUS_NAMES, Simulation
 from millsim.units import DEG, MPA
 from services.live.coils import Coil, CoilDesign, CoilPlan, DesignPool, check_plan, design_coil, failure_reason
 from services.live.config import LiveConfig
-from services.live.outbox import Outbox, Publisher
+from services.live.outbox import Outbox, Publisher, Taps
 from services.live.pacing import LagStats
 from services.live.state import Snapshot, coil_state, telemetry_counts
 from services.telemetry import TelemetryKeys, stand_numbers
@@ -46,12 +46,12 @@ class SetpointApplied:
 class LiveMill:
     """A mill rolling in real time; see ``services.live`` for who does what."""
 
-    def __init__(self, config: LiveConfig, bus: Publisher, designer: DesignPool | cf.Executor):
+    def __init__(self, config: LiveConfig, bus: Publisher, designer: DesignPool | cf.Executor, taps: Taps = ()):
         self.config = config
         self.bus = bus
         self._designer = designer
         self._commands: queue.SimpleQueue = queue.SimpleQueue()
-        self._outbox = Outbox(config, bus, on_error=self._record_error)
+        self._outbox = Outbox(config, bus, on_error=self._record_error, taps=taps)  # taps: the console, Foxglove
         self._stopping = threading.Event()
         self._lock = threading.Lock()  # pending work shared with request threads
         self._sim: Simulation | None = None  # the pacing thread's alone

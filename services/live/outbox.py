@@ -7,7 +7,7 @@ from __future__ import annotations
 import logging
 import queue
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any, NamedTuple, Protocol
 
 import numpy as np
@@ -20,9 +20,14 @@ from services.bus import keys
 from services.live.coils import Coil
 from services.live.config import LiveConfig
 from services.live.segments import CoilArchives
-from services.telemetry import MillSamples, telemetry_messages
+from services.telemetry import Message, MillSamples, telemetry_messages
 
 _log = logging.getLogger(__name__)
+
+Tap = Callable[[list[Message]], None]
+"""A reader of the messages the bus was given (the console, Foxglove): called on the telemetry thread with
+each block's messages, or one event, so it must not block; it drops what it cannot take."""
+Taps = Sequence[Tap]
 
 
 class Publisher(Protocol):
@@ -54,9 +59,10 @@ _STOP = object()
 
 
 class Outbox:
-    """The telemetry thread, its queue and its drop counters; ``on_error`` hears of an archive that failed."""
+    """The telemetry thread, its queue and its drop counters; ``on_error`` hears of an archive that failed,
+    ``taps`` read the messages after the bus."""
 
-    def __init__(self, config: LiveConfig, bus: Publisher, on_error: Callable[[str], None]):
+    def __init__(self, config: LiveConfig, bus: Publisher, on_error: Callable[[str], None], taps: Taps = ()):
         self.config = config
         self.bus = bus
         self._queue: queue.Queue = queue.Queue(maxsize=config.outbox_size)
@@ -65,6 +71,7 @@ class Outbox:
         self.samples_dropped = 0
         self.events_dropped = 0
         self.archives = CoilArchives(config, on_error)  # the telemetry thread's alone
+        self._taps = tuple(taps)  # each hears every message after the bus
         self._thread = threading.Thread(target=self._loop, name=f"millsim-telemetry-{config.mill}", daemon=True)
 
     def start(self) -> None:
@@ -122,7 +129,8 @@ class Outbox:
         samples = MillSamples.from_block(item.block, layout_of(item.params), item.params, config.period_s)
         # the archive keeps every archive_every-th telemetry sample (k is a multiple of record_every)
         every_ns = round(config.record_every * config.archive_every * config.period_s * 1e9)
-        bus = self.bus
+        bus, taps = self.bus, self._taps
+        sent: list[Message] = []
         for message in telemetry_messages(samples, item.controllers, coil.tkeys):
             try:
                 bus.publish(message.key, message.payload)
@@ -132,20 +140,33 @@ class Outbox:
                 with self._lock:
                     self.samples_dropped += 1
                 _log.debug("sample on %s not sent: %s", message.key, exc)
+                continue
+            if taps:
+                sent.append(message)
+        self._tap(taps, sent)
+
+    def _tap(self, taps: tuple[Tap, ...], messages: list[Message]) -> None:
+        for tap in taps:
+            try:
+                tap(messages)
+            except Exception:  # noqa: BLE001 - a failing reader must not cost the bus or the archive a sample
+                _log.exception("telemetry tap %r failed", tap)
 
     def _send_event(self, item: _EventItem) -> None:
         fields = {k: v for k, v in item.fields.items() if k != "summary"}
         self.bus.publish_event(item.t_s, item.kind, item.detail, **fields)
-        archive = None if item.coil is None else self.archives.archive_for(item.coil, open_new=False)
-        if archive is None:
-            return
         t_ns = round(item.t_s * 1e9)
-        archive.write(
+        message = Message(
             keys.events(self.config.mill),
             "event",
             t_ns,
             {"t": item.t_s, "kind": item.kind, "detail": item.detail, **fields},
         )
+        self._tap(self._taps, [message])
+        archive = None if item.coil is None else self.archives.archive_for(item.coil, open_new=False)
+        if archive is None:
+            return
+        archive.write(message.key, message.kind, t_ns, message.payload)
         if item.kind == "controller_switched":
             archive.add_metadata(
                 f"millsim.controller_switch.looper{item.fields['looper']}.t{t_ns}",

@@ -14,13 +14,15 @@ import tempfile
 from pathlib import Path
 
 BROWSERS = ("chromium", "chromium-browser", "google-chrome")
-FLAGS = (
+CHROMIUM = "/usr/bin/chromium"  # Debian's package; the browser tests drive it with Playwright
+FLAGS = (  # no network features: without them chromium reaches for the (closed) internet
     "--headless",
     "--no-sandbox",
     "--disable-gpu",
     "--disable-background-networking",
     "--disable-component-update",
     "--disable-sync",
+    "--disable-quic",
     "--no-first-run",
     "--hide-scrollbars",
 )

@@ -79,3 +79,25 @@ def test_the_installed_package_and_the_regression_defaults_are_the_wheels(instal
     assert found["dirs"][0].startswith(venv_dir) and found["baselines"].startswith(venv_dir)
     shipped = sorted(p.stem for p in (ROOT / "schedules" / "scenarios").glob("*.yaml"))
     assert found["scenarios"] == shipped and found["baseline_files"] == shipped
+
+
+def test_the_wheel_serves_the_console_and_the_api_docs_from_its_own_files(installed):
+    python, _, outside = installed
+    probe = (
+        "import asyncio, json, httpx\n"
+        "from services.api.app import create_app\n"
+        "from services.console.routes import STATIC_DIR\n"
+        "from services.settings import Settings\n"
+        "app = create_app(Settings(port=0))\n"
+        "async def get(paths):\n"
+        "    async with httpx.AsyncClient(transport=httpx.ASGITransport(app=app), base_url='http://t') as c:\n"
+        "        return {p: (await c.get(p)).status_code for p in paths}\n"
+        "paths = ['/', '/console/static/console.js', '/docs', '/docs-assets/swagger-ui-bundle.js',\n"
+        "         '/docs-assets/redoc.standalone.js']\n"
+        "print(json.dumps({'static': str(STATIC_DIR), 'status': asyncio.run(get(paths))}))\n"
+    )
+    out = _run(str(python), "-c", probe, cwd=outside)
+    assert out.returncode == 0, out.stderr
+    found = json.loads(out.stdout)
+    assert found["static"].startswith(str(python.parent.parent))
+    assert set(found["status"].values()) == {200}, found["status"]

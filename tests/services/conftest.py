@@ -18,6 +18,7 @@ import zenoh
 from services.api.app import create_app
 from services.bus import keys
 from services.bus.zenoh_bus import build_config
+from services.regress.screenshot import CHROMIUM, FLAGS
 from services.runtime import Runtime
 from services.server import bind_socket
 from services.settings import Settings
@@ -84,6 +85,8 @@ def running_server(archive_dir: Path, **overrides):
         "api_token": None,
         "telemetry_rate_hz": 100.0,
         "workers": 2,
+        "foxglove_listen": "127.0.0.1:0",  # the system picks the port: Runtime.foxglove.port
+        "reports_dir": archive_dir / "reports",
     }
     settings = Settings(**{**options, **overrides})
     sock = bind_socket("127.0.0.1", 0)
@@ -190,3 +193,71 @@ def telemetry(live_server, zenoh_session):
     poll_until(lambda: looper_keys <= collector.keys(), timeout_s=10, what="telemetry of six loopers")
     yield collector
     subscriber.undeclare()
+
+
+@pytest.fixture(scope="session")
+def browser():
+    """Debian's headless Chromium driven by Playwright (``make test`` installs it; Playwright downloads nothing)."""
+    from playwright.sync_api import sync_playwright
+
+    if not Path(CHROMIUM).is_file():
+        pytest.fail(f"no {CHROMIUM}: `make test` installs it (apt-get install -y chromium)")
+    with sync_playwright() as playwright:
+        chromium = playwright.chromium.launch(executable_path=CHROMIUM, headless=True, args=list(FLAGS))
+        yield chromium
+        chromium.close()
+
+
+LOOPBACK = ("http://127.0.0.1:", "ws://127.0.0.1:")
+
+
+@dataclass
+class BrowserPage:
+    """A page of a fresh browser context; ``sent`` is every request that reached the browser's network stack
+    (a request refused by the page's Content-Security-Policy never does), ``blocked`` what the policy refused."""
+
+    page: object
+    sent: list[str]
+    blocked: list[str]
+
+    def remote_requests(self) -> list[str]:
+        """The requests that would have left this machine (each one was aborted instead)."""
+        return [url for url in self.sent if not url.startswith(LOOPBACK)]
+
+
+@contextmanager
+def _browser_page(browser, server: Server):
+    context = browser.new_context(base_url=server.url, viewport={"width": 1500, "height": 1100}, accept_downloads=True)
+    sent: list[str] = []
+    blocked: list[str] = []
+
+    def only_loopback(route):
+        sent.append(route.request.url)
+        if route.request.url.startswith(LOOPBACK):
+            route.continue_()
+        else:
+            route.abort()
+
+    context.route("**/*", only_loopback)
+    page = context.new_page()
+    page.on("websocket", lambda socket: sent.append(socket.url))
+    page.on("requestfailed", lambda request: request.failure == "csp" and blocked.append(request.url))
+    try:
+        yield BrowserPage(page, sent, blocked)
+    finally:
+        context.close()
+
+
+@pytest.fixture
+def browser_page(browser):
+    """``with browser_page(server) as bp:`` a fresh page of a fresh context, recording its requests."""
+    return lambda server: _browser_page(browser, server)
+
+
+@pytest.fixture
+def console(browser_page, live_server):
+    """The console of the default server, loaded, with its first frames drawn."""
+    with browser_page(live_server) as bp:
+        bp.page.goto("/")
+        bp.page.wait_for_function("() => Number(document.getElementById('frames').dataset.count) > 10", timeout=30_000)
+        yield bp
