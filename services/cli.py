@@ -180,6 +180,12 @@ def _add_serve_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--schedule", help="the first coil's schedule: a file, or the name of a shipped one")
     p.add_argument("--archive-dir")
     p.add_argument("--telemetry-rate-hz", type=float)
+    p.add_argument(
+        "--foxglove-listen",
+        metavar="HOST:PORT",
+        help="serve the live telemetry to Foxglove (WebSocket, no authentication) on HOST:PORT; off by default",
+    )
+    p.add_argument("--reports-dir", help="where GET /reports/latest looks for regression reports (default reports)")
 
 
 def main(argv=None) -> None:
@@ -191,6 +197,8 @@ def main(argv=None) -> None:
         sys.exit(2)
     except BrokenPipeError:
         sys.exit(0)
+    except KeyboardInterrupt:  # Ctrl-C: the server has already stopped cleanly; no traceback
+        sys.exit(130)
 
 
 if __name__ == "__main__":

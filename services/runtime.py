@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import logging
+import time
 
 from services.bus.zenoh_bus import ZenohBus
 from services.console.hub import ConsoleHub
@@ -68,12 +69,21 @@ class Runtime:
         self.foxglove = open_foxglove(s)
         taps = [self.console.offer] + ([self.foxglove.offer] if self.foxglove else [])
         self.mill = LiveMill(live_config(s), self.bus, self.designer, taps)
-        design = design_coil(plan)  # imports the synthesis stack: the heap is complete before it is frozen
+        _log.info(
+            "millsim: synthesising the first coil's controllers (%s, %s on every looper)",
+            plan.schedule.name,
+            s.controller,
+        )
+        # imports the synthesis stack: the heap is complete before it is frozen
+        design = design_coil(plan, on_looper=_report_design)
         tune_for_real_time()  # before the mill rolls: the collection walks a million objects
         self.mill.start()
         # on a fresh checkout the first coil compiles the kernel into numba's cache, so the run workers
         # started after it load the kernel instead of compiling it once more each
+        _log.info("millsim: loading the engine (the first start compiles it into numba's cache: about a minute)")
+        started = time.perf_counter()
         self.mill.install_coil(design)
+        _log.info("millsim: engine ready in %.1f s; the mill is rolling", time.perf_counter() - started)
         self.bus.on_setpoint(self.mill.on_bus_setpoint)
         self.bus.serve_state(self.mill.state)
         self.jobs = RunQueue(s.archive_dir, s.mill, s.workers, s.max_queued_runs)
@@ -97,6 +107,11 @@ class Runtime:
                     getattr(part, stop)()
                 except Exception:  # noqa: BLE001 - stop the rest whatever one part does
                     _log.exception("stopping %s failed", type(part).__name__)
+
+
+def _report_design(number: int, controller, seconds: float) -> None:
+    gamma = "" if controller.gamma is None else f", gamma {controller.gamma:.3f}"
+    _log.info("millsim:   looper %d: %s%s (%.1f s)", number, controller.name, gamma, seconds)
 
 
 def open_foxglove(s: Settings):

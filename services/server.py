@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import logging
 import socket
+import sys
 
 import uvicorn
 
@@ -46,16 +47,41 @@ def serve(args) -> None:
     runtime = Runtime(settings)
     try:
         runtime.start()
-        _log.info(
-            "millsim: REST on http://%s:%d (docs at /docs), zenoh %s %s, mill '%s'",
-            settings.host,
-            sock.getsockname()[1],
-            settings.zenoh_resolved_mode,
-            settings.zenoh_resolved_listen or settings.zenoh_connect,
-            settings.mill,
-        )
-        config = uvicorn.Config(create_app(settings, runtime), log_level="info", lifespan="on")
-        uvicorn.Server(config).run(sockets=[sock])
+        # no access log: the console polls /mill/state every second
+        config = uvicorn.Config(create_app(settings, runtime), log_level="info", lifespan="on", access_log=False)
+        _AnnouncingServer(config, banner(settings, runtime, sock.getsockname()[1])).run(sockets=[sock])
     finally:
         runtime.close()
         sock.close()
+
+
+class _AnnouncingServer(uvicorn.Server):
+    """uvicorn's server, which prints where to go once it listens: the last lines of a start."""
+
+    def __init__(self, config: uvicorn.Config, text: str):
+        super().__init__(config)
+        self._text = text
+
+    async def startup(self, sockets=None) -> None:
+        await super().startup(sockets)
+        if self.started:
+            print(self._text, file=sys.stderr, flush=True)
+
+
+def banner(settings, runtime: Runtime, port: int) -> str:
+    """What is running and the URLs to open."""
+    host = f"[{settings.host}]" if ":" in settings.host else settings.host
+    url = f"http://{host}:{port}"
+    zenoh = settings.zenoh_resolved_listen or settings.zenoh_connect or ["(from the zenoh config)"]
+    lines = [
+        f"millsim is rolling mill '{settings.mill}'. Open:",
+        f"  console    {url}/",
+        f"  API docs   {url}/docs",
+        f"  Zenoh      {', '.join(zenoh)} ({settings.zenoh_resolved_mode}; keys millsim/{settings.mill}/**)",
+    ]
+    if runtime.foxglove is not None:
+        lines.append(
+            f"  Foxglove   ws://{host}:{runtime.foxglove.port} (Open connection; layout docs/foxglove-layout.json)"
+        )
+    lines.append("Stop with Ctrl-C.")
+    return "\n".join(lines)

@@ -137,7 +137,12 @@ def test_simulation_does_not_import_scenarios():
 
 
 def test_one_adapter_per_io_library():
-    owners = {"zenoh": ("services/bus/zenoh_bus.py",), "mcap": ("services/archive",)}
+    owners = {
+        "zenoh": ("services/bus/zenoh_bus.py",),
+        "mcap": ("services/archive",),
+        "foxglove": ("services/foxglove_live.py",),
+        "playwright": (),  # a test tool: the browser tests use it, the package never does
+    }
     for lib, allowed in owners.items():
         users = {
             str(p.relative_to(ROOT))

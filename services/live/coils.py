@@ -6,6 +6,7 @@ from __future__ import annotations
 import concurrent.futures as cf
 import logging
 import threading
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -63,11 +64,17 @@ def check_plan(plan: CoilPlan) -> None:
         check_controller_name(name)
 
 
-def design_coil(plan: CoilPlan) -> CoilDesign:
-    """Trim the schedule and synthesise every looper's controller (runs in the design process)."""
+def design_coil(plan: CoilPlan, on_looper: Callable[[int, LooperController, float], None] | None = None) -> CoilDesign:
+    """Trim the schedule and synthesise every looper's controller (runs in the design process);
+    ``on_looper(number, controller, seconds)`` hears of each one as it is done."""
     p = to_params(plan.schedule)
-    controllers = tuple(design_looper(p, n, plan.controller_for(n)) for n in p.looper_numbers)
-    return CoilDesign(plan, p, controllers)
+    controllers = []
+    for n in p.looper_numbers:
+        started = time.perf_counter()
+        controllers.append(design_looper(p, n, plan.controller_for(n)))
+        if on_looper is not None:
+            on_looper(n, controllers[-1], time.perf_counter() - started)
+    return CoilDesign(plan, p, tuple(controllers))
 
 
 def _warm_up() -> None:
