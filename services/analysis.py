@@ -57,15 +57,16 @@ def synthesis_report(schedule_path, looper: int, at: str = "auto", controller: s
     }
 
 
-def simulate_report(scenario_path, controllers: list[str] | None = None):
-    """The ``simulate --json`` report and, per controller set, the first seed's run (for plots)."""
+def simulate_report(scenario_path, controllers: list[str] | None = None, progress=None):
+    """The ``simulate --json`` report and, per controller set, the first seed's run (for plots);
+    ``progress(fraction)`` hears of the runs as they go."""
     path = Path(scenario_path)
     scenario = load_scenario(path)
     if controllers:
         scenario = scenario.model_copy(update={"controllers": list(controllers)})
     schedule = load_schedule(resolve_schedule_path(scenario, path))
     report = compare_controllers(
-        scenario, schedule, keep_results=True, coil_schedules=load_coil_schedules(scenario, path)
+        scenario, schedule, keep_results=True, coil_schedules=load_coil_schedules(scenario, path), progress=progress
     )
     runs = {label: results[0] for label, results in report.pop("_runs").items()}
     return report, runs

@@ -13,8 +13,10 @@ from pathlib import Path
 from millsim.errors import MillsimError
 from services.archive.export import export_csv
 from services.archive.reader import archive_info
+from services.bus.keys import DEFAULT_MILL
+from services.progress import progress_bar, spinner
 from services.shipped import BASELINES_DIR, SCENARIOS_DIR, schedule_file
-from services.tables import format_kpi_report, format_linear_model, format_trim_table
+from services.tables import format_archive_info, format_kpi_report, format_linear_model, format_trim_table
 
 
 def _print_json(obj) -> None:
@@ -34,7 +36,8 @@ def cmd_linearize(args) -> None:
 def cmd_synth(args) -> None:
     from services.analysis import synthesis_report
 
-    report = synthesis_report(schedule_file(args.schedule), args.looper, args.at, args.controller)
+    with spinner(f"synthesising {args.controller} for looper {args.looper} (LMI, Clarabel)"):
+        report = synthesis_report(schedule_file(args.schedule), args.looper, args.at, args.controller)
     if args.json:
         _print_json(report)
     else:
@@ -46,7 +49,8 @@ def cmd_synth(args) -> None:
 def cmd_simulate(args) -> None:
     from services.analysis import simulate_report
 
-    report, runs = simulate_report(args.scenario, args.controllers)
+    with progress_bar(f"simulating {Path(args.scenario).stem}") as progress:
+        report, runs = simulate_report(args.scenario, args.controllers, progress)
     if args.plot:
         from services.plots import plot_runs
 
@@ -70,8 +74,19 @@ def cmd_serve(args) -> None:
     serve(args)
 
 
+def cmd_watch(args) -> None:
+    from services.bus.zenoh_bus import DEFAULT_LISTEN
+    from services.watch import watch
+
+    watch(args.connect or list(DEFAULT_LISTEN), args.mill, args.seconds)
+
+
 def cmd_archive_info(args) -> None:
-    _print_json(archive_info(args.file).to_json())
+    info = archive_info(args.file).to_json()
+    if args.json:
+        _print_json(info)
+    else:
+        print(format_archive_info(info))
 
 
 def cmd_archive_export(args) -> None:
@@ -136,10 +151,19 @@ def build_parser() -> argparse.ArgumentParser:
     _add_serve_arguments(p)
     p.set_defaults(func=cmd_serve)
 
+    p = sub.add_parser("watch", help="the live loopers in the terminal, from the mill's Zenoh telemetry")
+    p.add_argument(
+        "--connect", action="append", metavar="ENDPOINT", help="the mill's Zenoh endpoint (tcp/127.0.0.1:7447)"
+    )
+    p.add_argument("--mill", default=DEFAULT_MILL)
+    p.add_argument("--seconds", type=float, help="stop after this long (default: until Ctrl-C)")
+    p.set_defaults(func=cmd_watch)
+
     p = sub.add_parser("archive", help="MCAP archive tools")
     asub = p.add_subparsers(dest="archive_command", required=True)
-    c = asub.add_parser("info")
+    c = asub.add_parser("info", help="channels, counts, duration, coil, schedule and controllers of an archive")
     c.add_argument("file")
+    c.add_argument("--json", action="store_true", help="everything, metadata included, as one JSON object")
     c.set_defaults(func=cmd_archive_info)
     c = asub.add_parser("export")
     c.add_argument("file")

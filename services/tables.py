@@ -1,5 +1,7 @@
 """Plain-text tables for the terminal (the JSON forms are the machine interface)."""
 
+import json
+
 
 def _table(headers: list[str], rows: list[list[str]]) -> str:
     widths = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(headers)]
@@ -52,3 +54,51 @@ def format_linear_model(report: dict) -> str:
     states = report["states"]
     rows = [[s] + [f"{v:.4g}" for v in row] for s, row in zip(states, report["A"])]
     return f"A ({report['operating_point']}):\n" + _table(["state", *states], rows)
+
+
+def format_archive_info(info: dict) -> str:
+    """``millsim archive info``: what, how long, which coil and controllers, then the channels and their counts."""
+    record = dict(info["metadata"].get("millsim", {}))
+    controllers = record.pop("controllers", None)
+    state = "complete" if info["complete"] else "incomplete: its writer never finished (read up to its last chunk)"
+    t0 = 0.0 if info["start_ns"] is None else info["start_ns"] / 1e9
+    fields = [
+        ("archive", f"{info['path']} ({state})"),
+        (
+            "duration",
+            f"{info['duration_s']:.3f} s of log time, t = {t0:.3f} s on; "
+            f"{info['message_count']} messages on {len(info['channels'])} channels",
+        ),
+        *((key, _short(value)) for key, value in record.items()),
+    ]
+    if controllers:
+        fields.append(("loopers", _controllers_line(controllers)))
+    others = [name for name in info["metadata"] if name != "millsim"]
+    if others:
+        fields.append(("metadata", ", ".join(others)))
+    if info["attachments"]:
+        fields.append(("attached", ", ".join(info["attachments"])))
+    width = max(len(key) for key, _ in fields)
+    lines = [f"{key:<{width}}  {value}" for key, value in fields]
+    rows = [[topic, str(count)] for topic, count in info["channels"].items()]
+    return "\n".join(lines) + ("\n\n" + _table(["channel", "messages"], rows) if rows else "")
+
+
+def _controllers_line(text: str) -> str:
+    """Per looper: controller and gamma, from the ``controllers`` metadata entry (JSON by looper number)."""
+    try:
+        by_looper = json.loads(text)
+    except ValueError:
+        return _short(text)
+    if not isinstance(by_looper, dict):
+        return _short(text)
+    parts = []
+    for number, summary in by_looper.items():
+        gamma = summary.get("gamma") if isinstance(summary, dict) else None
+        name = summary.get("controller", "?") if isinstance(summary, dict) else str(summary)
+        parts.append(f"{number}: {name}" + ("" if gamma is None else f" (γ {gamma:.3f})"))
+    return ", ".join(parts)
+
+
+def _short(value: str, width: int = 100) -> str:
+    return value if len(value) <= width else value[: width - 1] + "…"

@@ -15,12 +15,13 @@ True
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import json
 import logging
 import queue
 import threading
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from os import PathLike
 from typing import Any, NamedTuple
 
@@ -362,9 +363,36 @@ class ZenohBus:
         self.close()
 
 
+@contextlib.contextmanager
+def subscription(
+    key_expr: str, on_message: Callable[[str, dict[str, Any]], None], connect: Sequence[str]
+) -> Iterator[None]:
+    """``on_message(key, payload)`` for every sample on ``key_expr`` while the block runs, from a peer session that
+    listens nowhere and meets only ``connect`` (what ``millsim watch`` reads the mill with)."""
+    _init_zenoh_log()
+    try:
+        session = zenoh.open(build_config("peer", listen=[], connect=connect))
+    except zenoh.ZError as exc:
+        raise BusError(f"cannot open zenoh session (connect={list(connect)}): {_zerror_text(exc)}") from None
+
+    def handle(sample: zenoh.Sample) -> None:
+        try:
+            payload = codec.decode(sample.payload.to_bytes())
+        except ValueError:
+            return  # not a millsim message: nothing to show
+        _run_guarded(on_message, str(sample.key_expr), payload)
+
+    subscriber = session.declare_subscriber(key_expr, handle)
+    try:
+        yield
+    finally:
+        subscriber.undeclare()
+        session.close()
+
+
 def _run_guarded(callback: Callable[..., None], *args: Any) -> None:
     # An exception escaping into Zenoh's worker thread would only be printed; log it with context.
     try:
         callback(*args)
     except Exception:  # noqa: BLE001 - thread boundary, see above
-        _log.exception("setpoint callback failed for %r", args[:1])
+        _log.exception("zenoh callback failed for %r", args[:1])

@@ -284,12 +284,20 @@ def test_archive_cli_info_and_export(tmp_path):
             {"t": k * 1e-3, "theta_deg": 20.0, "seq": k},
         )
     writer.close()
-    out = subprocess.run(
-        [sys.executable, "-m", "services.cli", "archive", "info", str(path)], capture_output=True, text=True, check=True
-    )
-    info = json.loads(out.stdout)
+    cli = [sys.executable, "-m", "services.cli", "archive", "info", str(path)]
+    info = json.loads(subprocess.run([*cli, "--json"], capture_output=True, text=True, check=True).stdout)
     assert info["channels"] == {"millsim/hsm/looper/4/telemetry": 10} and info["complete"]
     assert "schedule.yaml" in info["attachments"]
+    summary = subprocess.run(cli, capture_output=True, text=True, check=True).stdout.splitlines()
+    assert summary[0].split(maxsplit=1) == ["archive", f"{path} (complete)"]
+    assert summary[1].split(maxsplit=1) == [
+        "duration",
+        "0.009 s of log time, t = 0.000 s on; 10 messages on 1 channels",
+    ]
+    assert ["seed", "3"] in [line.split() for line in summary] and ["attached", "schedule.yaml"] in [
+        line.split() for line in summary
+    ]
+    assert summary[-1].split() == ["millsim/hsm/looper/4/telemetry", "10"]
     out = subprocess.run(
         [sys.executable, "-m", "services.cli", "archive", "export", str(path), "--csv", str(tmp_path / "csv")],
         capture_output=True,
