@@ -9,6 +9,12 @@ configured rate.
 
     .venv/bin/python benchmarks/live.py --seconds 60            # the README figures
     .venv/bin/python benchmarks/live.py --seconds 10 --json     # for machines
+
+``--console-clients 10`` adds the console: its hub on the outbox, uvicorn serving its WebSocket in this
+process (as ``millsim serve`` does), and in another process nine browsers' sockets that read every frame and
+one that connects and never reads. The run alternates phases of ``--phase-s`` with no console client and
+with the ten, ``--rounds`` times, and reports the mill's lag p99 with the clients as a ratio to the p99
+without them, over the same minutes (``--record`` writes ``docs/measurements/live-console.json``).
 """
 
 import argparse
@@ -22,6 +28,7 @@ import sys
 import tempfile
 import threading
 import time
+from dataclasses import replace
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parent.parent
@@ -61,6 +68,119 @@ def subscriber_main(endpoint: str, mill: str, ready, stop, results) -> None:
     subscriber.undeclare()
     session.close()
     results.put({key: {"received": counts[key], "expected": last[key] - first[key] + 1} for key in counts})
+
+
+def console_clients_main(url: str, readers: int, connect, disconnect, results) -> None:
+    """Browsers of the console: ``readers`` sockets that read every frame and one that never reads, opened
+    each time ``connect`` is set and closed when ``disconnect`` is; per phase, the frames each reader got."""
+    import asyncio
+
+    import websockets
+
+    from tests.services.test_console_hub import open_stalled_socket
+
+    async def read(uri, counts, i, stop):
+        async with websockets.connect(uri, max_size=2**22) as ws:
+            while not stop.is_set():
+                try:
+                    message = await asyncio.wait_for(ws.recv(), 0.2)
+                except TimeoutError:
+                    continue
+                counts[i] += message.startswith('{"type":"telemetry"')
+
+    async def phase():
+        stop = asyncio.Event()
+        counts = [0] * readers
+        uri = url.replace("http://", "ws://") + "/console/telemetry"
+        stalled = open_stalled_socket(url)
+        tasks = [asyncio.create_task(read(uri, counts, i, stop)) for i in range(readers)]
+        started = time.monotonic()
+        await asyncio.to_thread(disconnect.wait)
+        stop.set()
+        await asyncio.gather(*tasks)
+        stalled.close()
+        return {"frames_per_reader": counts, "seconds": time.monotonic() - started}
+
+    while True:
+        connect.wait()
+        connect.clear()
+        if disconnect.is_set():  # the benchmark is over
+            return
+        results.put(asyncio.run(phase()))
+
+
+def serve_console(hub):
+    """uvicorn in a thread of this process with the console's routes on ``hub``; (server, thread, url)."""
+    from types import SimpleNamespace
+
+    import uvicorn
+    from fastapi import FastAPI
+
+    from services.console.routes import install_console
+    from services.server import bind_socket
+
+    app = FastAPI()
+    install_console(app)
+    app.state.runtime = SimpleNamespace(console=hub)
+    sock = bind_socket("127.0.0.1", 0)
+    server = uvicorn.Server(uvicorn.Config(app, log_level="warning", access_log=False))
+    thread = threading.Thread(target=server.run, kwargs={"sockets": [sock]}, name="uvicorn", daemon=True)
+    thread.start()
+    while not server.started:
+        time.sleep(0.05)
+    return server, thread, f"http://127.0.0.1:{sock.getsockname()[1]}"
+
+
+def console_phases(args, mill, hub, url: str) -> dict:
+    """Alternate phases without and with the console's clients; the lag of each phase's blocks."""
+    import numpy as np
+
+    ctx = multiprocessing.get_context("spawn")
+    connect, disconnect, results = ctx.Event(), ctx.Event(), ctx.Queue()
+    clients = ctx.Process(
+        target=console_clients_main, args=(url, args.console_clients - 1, connect, disconnect, results)
+    )
+    clients.start()
+    phases = []
+    try:
+        for _ in range(args.rounds):
+            for with_clients in (False, True):
+                disconnect.clear()
+                if with_clients:
+                    connect.set()
+                first = mill.lag.count
+                time.sleep(args.phase_s)
+                lags_ms = mill.lag.values_s()[first - mill.lag.count :] * 1e3
+                phase = {"clients": args.console_clients if with_clients else 0, "lags_ms": lags_ms}
+                if with_clients:
+                    phase["stalled_dropped"] = max((c.dropped for c in hub.clients()), default=0)
+                    disconnect.set()
+                    phase.update(results.get(timeout=60))
+                phases.append(phase)
+    finally:
+        disconnect.set()
+        connect.set()
+        clients.join(30)
+    none = np.concatenate([p["lags_ms"] for p in phases if not p["clients"]])
+    with_clients = np.concatenate([p["lags_ms"] for p in phases if p["clients"]])
+    p99_none, p99_with = float(np.percentile(none, 99)), float(np.percentile(with_clients, 99))
+    return {
+        "clients": args.console_clients,
+        "stalled_clients": 1,
+        "phase_s": args.phase_s,
+        "rounds": args.rounds,
+        "frame_rate_hz": hub.rate_hz,
+        "lag_ms_none": {"p50": float(np.percentile(none, 50)), "p99": p99_none, "max": float(none.max())},
+        "lag_ms_clients": {
+            "p50": float(np.percentile(with_clients, 50)),
+            "p99": p99_with,
+            "max": float(with_clients.max()),
+        },
+        "lag_p99_ratio": p99_with / p99_none,
+        "phase_lag_p99_ms": [{"clients": p["clients"], "p99": float(np.percentile(p["lags_ms"], 99))} for p in phases],
+        "reader_frames_per_s": [round(min(p["frames_per_reader"]) / p["seconds"], 1) for p in phases if p["clients"]],
+        "stalled_dropped_frames": [p["stalled_dropped"] for p in phases if p["clients"]],
+    }
 
 
 def bare_pacer_main(seconds: float, block_ms: float, results) -> None:
@@ -155,6 +275,7 @@ def run(args) -> dict:
     import numpy as np
 
     from services.bus.zenoh_bus import ZenohBus
+    from services.console.hub import ConsoleHub
     from services.live.coils import CoilPlan, design_coil
     from services.live.config import LiveConfig
     from services.live.mill import LiveMill
@@ -162,6 +283,7 @@ def run(args) -> dict:
     from services.schedule_store import ScheduleStore
     from services.shipped import SCHEDULES_DIR
 
+    load_at_start = os.getloadavg()[0]
     endpoint = free_endpoint()
     record_every = round(1000.0 / args.rate_hz)
     stored = ScheduleStore(None).add_file(SCHEDULES_DIR / "paper-table2.yaml")
@@ -182,7 +304,12 @@ def run(args) -> dict:
         archive_every=max(1, round(args.rate_hz / 100.0)),
         lag_window=int(args.seconds * 1000 / args.block_ms) + 2000,
     )
-    mill = LiveMill(config, bus, designer)
+    hub = ConsoleHub(record_every * config.period_s) if args.console_clients else None
+    if hub is not None:
+        config = replace(config, lag_window=int(2 * args.rounds * args.phase_s * 1000 / args.block_ms) + 2000)
+        web_server, web_thread, url = serve_console(hub)
+    mill = LiveMill(config, bus, designer, taps=[hub.offer] if hub else [])
+    console = None
     try:
         subscriber.start()
         if not ready.wait(60):
@@ -196,7 +323,10 @@ def run(args) -> dict:
             steal_before = steal.read()
             bare_pacer.start()
             started = time.perf_counter()
-            time.sleep(args.seconds)
+            if hub is None:
+                time.sleep(args.seconds)
+            else:
+                console = console_phases(args, mill, hub, url)
             wall_s = time.perf_counter() - started
             steal_after = steal.read()
         state = mill.state()
@@ -209,6 +339,9 @@ def run(args) -> dict:
         bare_lags_ms = np.asarray(pacer_results.get(timeout=30) if bare_pacer.pid is not None else [0.0])
         bus.close()
         designer.shutdown()
+        if hub is not None:
+            web_server.should_exit = True
+            web_thread.join(10)
     lags_ms = mill.lag.values_s()[lag_before - mill.lag.count :] * 1e3 if mill.lag.count > lag_before else np.zeros(1)
     published = after["published"] - before["published"]
     channels = design.params.n_loopers + design.params.n_stands
@@ -220,7 +353,9 @@ def run(args) -> dict:
     spikes = lag_spikes(lags_ms, started, block_ms, LAG_LIMIT_MS, steal)
     stolen_s = steal_after - steal_before if steal_before is not None and steal_after is not None else None
     return {
-        "seconds": args.seconds,
+        "seconds": wall_s,
+        "load_average_1min": {"start": load_at_start, "end": os.getloadavg()[0]},  # other processes on the machine
+        "console": console,
         "telemetry_rate_hz": args.rate_hz,
         "block_ms": block_ms,
         "loopers": len(looper_keys),
@@ -272,9 +407,26 @@ def main(argv=None) -> None:
         action="store_false",
         help="leave out the live MCAP archive (at 100 Hz by default, as `millsim serve` writes it)",
     )
+    parser.add_argument(
+        "--console-clients", type=int, default=0, help="browsers on the console, one of them stalled (e.g. 10)"
+    )
+    parser.add_argument("--phase-s", type=float, default=20.0, help="seconds of each phase with --console-clients")
+    parser.add_argument(
+        "--rounds", type=int, default=3, help="phases without and with the clients, with --console-clients"
+    )
+    parser.add_argument("--record", action="store_true", help="write docs/measurements/live-console.json")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)
+    if args.console_clients == 1:
+        parser.error("--console-clients: at least 2 (one stalled, the others reading)")
     report = run(args)
+    if args.record:
+        if report["console"] is None:
+            parser.error("--record: only the --console-clients mode records its figures")
+        from services.docs.measurements import write_measurement
+
+        figures = {k: v for k, v in report.items() if k not in ("lag_spikes",)}
+        print(write_measurement(REPO, "live-console", figures), file=sys.stderr)
     if args.json:
         print(json.dumps(report))
         return
@@ -312,6 +464,17 @@ def main(argv=None) -> None:
         f"  subscriber   {report['subscriber_looper_samples']} looper samples, loss fraction "
         f"{'n/a' if loss is None else f'{loss:.4f}'}"
     )
+    console = report["console"]
+    if console:
+        print(
+            f"  console      {console['clients']} clients (1 stalled), {console['rounds']} rounds of "
+            f"{console['phase_s']:g} s without and with them: lag p99 {console['lag_ms_none']['p99']:.2f} ms -> "
+            f"{console['lag_ms_clients']['p99']:.2f} ms, ratio {console['lag_p99_ratio']:.3f} (bar 1.2)"
+        )
+        print(
+            f"               readers got {console['reader_frames_per_s']} frames/s (the slowest of each phase), "
+            f"the stalled one dropped {console['stalled_dropped_frames']}"
+        )
 
 
 if __name__ == "__main__":

@@ -26,7 +26,7 @@ services:
   millsim:
     <<: *millsim-image
     command: ["serve", "--host", "0.0.0.0", "--port", "8000", "--zenoh-connect", "tcp/zenoh:7447",
-              "--archive-dir", "/var/lib/millsim/archives"]
+              "--archive-dir", "/var/lib/millsim/archives", "--reports-dir", "/var/lib/millsim/reports"]
     environment:
       <<: *millsim-env
       MILLSIM_ZENOH_MODE: client  # a client of the router (also the default when --zenoh-connect is given)
@@ -36,9 +36,10 @@ services:
       - "127.0.0.1:8000:8000"
     volumes:
       - archives:/var/lib/millsim/archives
+      - reports:/var/lib/millsim/reports:ro  # the nightly's reports, for GET /reports/latest
       - synthesis-cache:/var/cache/millsim
-    healthcheck:
-      test: ["CMD", "python", "-c", "import urllib.request; urllib.request.urlopen('http://127.0.0.1:8000/mill/state', timeout=5)"]
+    healthcheck:  # GET /ready: 200 while a designed coil rolls, 503 before the first coil and after a stop
+      test: ["CMD", "python", "-c", "import urllib.request; urllib.request.urlopen('http://127.0.0.1:8000/ready', timeout=5)"]
       interval: 30s
       timeout: 10s
       start_period: 120s  # the first start compiles the kernels and synthesises the controllers

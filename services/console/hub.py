@@ -72,7 +72,6 @@ class ConsoleHub:
         self._lock = threading.Lock()  # the client set, shared with the telemetry thread
         self._targets: dict[str, tuple[str, str]] = {}  # key -> ("loopers" | "stands", number), the tap's alone
         self._recent_events: collections.deque[str] = collections.deque(maxlen=RECENT_EVENTS)
-        self.frames = 0
 
     # --- the event loop's side -----------------------------------------------------------------------
 
@@ -118,7 +117,6 @@ class ConsoleHub:
                 self._recent_events.extend(frames)
         if loop is None or not frames:
             return
-        self.frames += len(frames)
         with contextlib.suppress(RuntimeError):  # the loop closed under us: the server is stopping
             loop.call_soon_threadsafe(self._deliver, frames)
 

@@ -168,6 +168,38 @@ def engine_section(root: Path) -> Section:
     return Section("bench:engine", render)
 
 
+def console_bench_section(root: Path) -> Section:
+    """``benchmarks/live.py --console-clients 10 --record``: the mill's lag without and with the console's clients."""
+
+    def render() -> str:
+        doc = read_measurement(root, "live-console")
+        c = doc["figures"]["console"]
+        lag = lambda d: f"{d['p50']:.2f} / {d['p99']:.2f} / {d['max']:.1f}"
+        rows = [
+            ["no console client", lag(c["lag_ms_none"]), "—", "—"],
+            [
+                f"{c['clients']} clients, {c['stalled_clients']} of them stalled",
+                lag(c["lag_ms_clients"]),
+                ", ".join(f"{v:g}" for v in c["reader_frames_per_s"]),
+                ", ".join(str(v) for v in c["stalled_dropped_frames"]),
+            ],
+        ]
+        per_phase = ", ".join(f"{p['p99']:.2f}" + (" (clients)" if p["clients"] else "") for p in c["phase_lag_p99_ms"])
+        return (
+            table(
+                ["phase", "lag p50 / p99 / max (ms)", "frames/s of the slowest reader", "frames the stalled one lost"],
+                rows,
+            )
+            + f"\n\nlag p99 with the clients / without: **{c['lag_p99_ratio']:.3f}** (bar: at most 1.2). "
+            + f"{c['rounds']} rounds of {c['phase_s']:g} s each way, {c['frame_rate_hz']:g} frames/s per browser, "
+            + f"telemetry at {doc['figures']['telemetry_rate_hz']:g} Hz; "
+            + f"p99 of each phase in order: {per_phase} ms.\n\n"
+            + provenance(doc)
+        )
+
+    return Section("bench:live-console", render)
+
+
 def readme_sections(root: Path) -> list[Section]:
     """Every generated region of the README, in the order they appear."""
     schedules, docs = root / "schedules", root / "docs"
@@ -177,4 +209,5 @@ def readme_sections(root: Path) -> list[Section]:
         synth_section(schedules),
         schedule_check_section(schedules, "medium"),
         *(scenario_section(scenarios, name, docs) for name in ("paper-fig5", "matched-bias", "plantwide-paper")),
+        console_bench_section(root),
     ]

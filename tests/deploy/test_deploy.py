@@ -207,3 +207,41 @@ def test_k8s_pods_use_the_compose_image_as_non_root_with_valid_dask_commands(k8s
                 assert dask_scheduler.main.make_context("dask scheduler", c["command"][2:]).params["port"] == "8786"
     workers = next(d for d in k8s if d["kind"] == "Deployment" and d["metadata"]["name"] == "dask-worker")
     assert workers["spec"]["replicas"] >= 2
+
+
+# --- the live mill's probes ------------------------------------------------------------------------------
+
+
+def _app_paths() -> set[str]:
+    from services.api.app import create_app
+    from services.settings import Settings
+
+    return set(create_app(Settings(port=0)).openapi()["paths"])  # the documented GET routes, probes included
+
+
+def test_compose_healthcheck_asks_the_readiness_endpoint(compose):
+    check = " ".join(compose["services"]["millsim"]["healthcheck"]["test"])
+    path = re.search(r"http://127\.0\.0\.1:8000(/[a-z]+)", check).group(1)
+    assert path == "/ready" and path in _app_paths()
+    args = millsim_args(compose["services"]["millsim"]["command"])
+    mounts = {v.split(":")[1] for v in compose["services"]["millsim"]["volumes"]}
+    assert args.reports_dir in mounts and args.port == 8000
+
+
+def test_k8s_serve_deployment_probes_health_and_ready_on_the_served_port():
+    docs = list(yaml.safe_load_all((DEPLOY / "k8s" / "millsim-serve.yaml").read_text()))
+    deployment = next(d for d in docs if d["kind"] == "Deployment")
+    container = deployment["spec"]["template"]["spec"]["containers"][0]
+    args = millsim_args(container["command"][1:])
+    assert container["command"][0] == "millsim" and args.command == "serve"
+    ports = {p["name"]: p["containerPort"] for p in container["ports"]}
+    assert ports["http"] == args.port
+    probes = {kind: container[kind]["httpGet"] for kind in ("startupProbe", "livenessProbe", "readinessProbe")}
+    assert probes["livenessProbe"]["path"] == "/health" and probes["readinessProbe"]["path"] == "/ready"
+    assert {p["path"] for p in probes.values()} <= _app_paths()
+    assert all(p["port"] == "http" for p in probes.values())
+    startup = container["startupProbe"]
+    assert startup["periodSeconds"] * startup["failureThreshold"] >= 180  # a first start compiles and designs
+    mounts = {m["mountPath"] for m in container["volumeMounts"]}
+    assert {args.archive_dir, args.reports_dir} <= mounts
+    assert deployment["spec"]["template"]["spec"]["securityContext"]["runAsNonRoot"] is True

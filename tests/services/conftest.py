@@ -195,9 +195,12 @@ def telemetry(live_server, zenoh_session):
     subscriber.undeclare()
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="module")
 def browser():
-    """Debian's headless Chromium driven by Playwright (``make test`` installs it; Playwright downloads nothing)."""
+    """Debian's headless Chromium driven by Playwright (``make test`` installs it; Playwright downloads nothing).
+
+    One per module, not per session: Playwright's sync API keeps an event loop running in this thread while it
+    is open, and an ``asyncio.run`` in a later test would find it."""
     from playwright.sync_api import sync_playwright
 
     if not Path(CHROMIUM).is_file():

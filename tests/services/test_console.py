@@ -40,8 +40,24 @@ def test_console_loads_from_this_server_only_and_its_traces_move(console):
     assert page.text_content("#socket") == "telemetry: live"
     assert console.remote_requests() == []
     if os.environ.get(SCREENSHOT_ENV):
-        page.wait_for_timeout(8000)  # a few seconds of trace
-        page.screenshot(path=os.environ[SCREENSHOT_ENV], full_page=True)
+        save_screenshot(page, os.environ[SCREENSHOT_ENV])
+
+
+def save_screenshot(page, path: str) -> None:
+    """The picture in the README: steps on two loopers' setpoints, moved in the page, and their answers."""
+    state = page.request.get("/mill/state").json()
+    refs = {lp["looper"]: lp for lp in state["loopers"]}
+    page.wait_for_timeout(4000)
+    for selector, value in (
+        ("#looper-4 [name=theta_deg]", refs[4]["theta_ref_deg"] + 1.0),
+        ("#looper-2 [name=sigma_mpa]", refs[2]["sigma_ref_mpa"] + 1.0),
+    ):
+        page.fill(selector, f"{value:g}")
+        page.click(selector.split(" ")[0] + " form.setpoint button")
+    page.wait_for_timeout(9000)
+    page.screenshot(path=path, full_page=True)
+    page.request.put("/mill/loopers/4/setpoint", data={"theta_deg": refs[4]["theta_ref_deg"]})
+    page.request.put("/mill/loopers/2/setpoint", data={"sigma_mpa": refs[2]["sigma_ref_mpa"]})
 
 
 def test_a_setpoint_moved_in_the_page_reaches_the_loopers_zenoh_telemetry(console, telemetry, live_server, client):

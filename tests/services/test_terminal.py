@@ -10,6 +10,7 @@ import threading
 
 import pytest
 
+from millsim.control.base import CONTROLLERS
 from tests.conftest import SCENARIOS, SCHEDULES
 
 pytestmark = pytest.mark.timeout(240)
@@ -73,5 +74,5 @@ def test_watch_shows_the_six_loopers_of_the_live_mill(live_server):
     rows = [line.replace("│", " ").split() for line in lines]
     looper_rows = [r for r in rows if r and r[0] in {"1", "2", "3", "4", "5", "6"} and len(r) == 8]
     assert sorted(r[0] for r in looper_rows) == ["1", "2", "3", "4", "5", "6"]
-    assert all(r[1] == "ismc-hinf" and float(r[3]) > 0 for r in looper_rows)
+    assert all(r[1] in CONTROLLERS and float(r[3]) > 0 for r in looper_rows)  # other tests switch some
     assert any(line.startswith("stands m/s: F1 ") for line in lines)
