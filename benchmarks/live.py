@@ -94,12 +94,17 @@ def console_clients_main(url: str, readers: int, connect, disconnect, results) -
         uri = url.replace("http://", "ws://") + "/console/telemetry"
         stalled = open_stalled_socket(url)
         tasks = [asyncio.create_task(read(uri, counts, i, stop)) for i in range(readers)]
-        started = time.monotonic()
+        started, cpu_started = time.monotonic(), time.process_time()
         await asyncio.to_thread(disconnect.wait)
         stop.set()
         await asyncio.gather(*tasks)
         stalled.close()
-        return {"frames_per_reader": counts, "seconds": time.monotonic() - started}
+        seconds = time.monotonic() - started
+        return {
+            "frames_per_reader": counts,
+            "seconds": seconds,
+            "client_process_cpu": (time.process_time() - cpu_started) / seconds,
+        }
 
     while True:
         connect.wait()
@@ -117,13 +122,13 @@ def serve_console(hub):
     from fastapi import FastAPI
 
     from services.console.routes import install_console
-    from services.server import bind_socket
+    from services.server import WEBSOCKETS, bind_socket
 
     app = FastAPI()
     install_console(app)
     app.state.runtime = SimpleNamespace(console=hub)
     sock = bind_socket("127.0.0.1", 0)
-    server = uvicorn.Server(uvicorn.Config(app, log_level="warning", access_log=False))
+    server = uvicorn.Server(uvicorn.Config(app, log_level="warning", access_log=False, ws=WEBSOCKETS))
     thread = threading.Thread(target=server.run, kwargs={"sockets": [sock]}, name="uvicorn", daemon=True)
     thread.start()
     while not server.started:
@@ -148,10 +153,14 @@ def console_phases(args, mill, hub, url: str) -> dict:
                 disconnect.clear()
                 if with_clients:
                     connect.set()
-                first = mill.lag.count
+                first, cpu_started = mill.lag.count, time.process_time()
                 time.sleep(args.phase_s)
                 lags_ms = mill.lag.values_s()[first - mill.lag.count :] * 1e3
-                phase = {"clients": args.console_clients if with_clients else 0, "lags_ms": lags_ms}
+                phase = {
+                    "clients": args.console_clients if with_clients else 0,
+                    "lags_ms": lags_ms,
+                    "mill_process_cpu": (time.process_time() - cpu_started) / args.phase_s,  # cores' worth
+                }
                 if with_clients:
                     phase["stalled_dropped"] = max((c.dropped for c in hub.clients()), default=0)
                     disconnect.set()
@@ -177,7 +186,17 @@ def console_phases(args, mill, hub, url: str) -> dict:
             "max": float(with_clients.max()),
         },
         "lag_p99_ratio": p99_with / p99_none,
+        # each phase with the clients against the phase without them just before it: the same spell of the machine
+        "paired_p99_ratios": [
+            round(float(np.percentile(b["lags_ms"], 99) / np.percentile(a["lags_ms"], 99)), 3)
+            for a, b in zip(phases[::2], phases[1::2])
+        ],
         "phase_lag_p99_ms": [{"clients": p["clients"], "p99": float(np.percentile(p["lags_ms"], 99))} for p in phases],
+        "mill_process_cpu": {
+            "none": float(np.mean([p["mill_process_cpu"] for p in phases if not p["clients"]])),
+            "clients": float(np.mean([p["mill_process_cpu"] for p in phases if p["clients"]])),
+        },
+        "client_process_cpu": float(np.mean([p["client_process_cpu"] for p in phases if p["clients"]])),
         "reader_frames_per_s": [round(min(p["frames_per_reader"]) / p["seconds"], 1) for p in phases if p["clients"]],
         "stalled_dropped_frames": [p["stalled_dropped"] for p in phases if p["clients"]],
     }
@@ -474,6 +493,12 @@ def main(argv=None) -> None:
         print(
             f"               readers got {console['reader_frames_per_s']} frames/s (the slowest of each phase), "
             f"the stalled one dropped {console['stalled_dropped_frames']}"
+        )
+        print(f"               paired p99 ratios, round by round: {console['paired_p99_ratios']}")
+        cpu = console["mill_process_cpu"]
+        print(
+            f"               CPU of the mill's process {cpu['none']:.3f} -> {cpu['clients']:.3f} cores, of the "
+            f"clients' process {console['client_process_cpu']:.3f} cores"
         )
 
 

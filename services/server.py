@@ -14,6 +14,7 @@ from services.runtime import Runtime
 from services.settings import SettingsError, settings_from_args
 
 _log = logging.getLogger(__name__)
+WEBSOCKETS = "websockets-sansio"  # uvicorn's current WebSocket protocol: its legacy one is deprecated, and slower
 
 
 def bind_socket(host: str, port: int) -> socket.socket:
@@ -48,7 +49,9 @@ def serve(args) -> None:
     try:
         runtime.start()
         # no access log: the console polls /mill/state every second
-        config = uvicorn.Config(create_app(settings, runtime), log_level="info", lifespan="on", access_log=False)
+        config = uvicorn.Config(
+            create_app(settings, runtime), log_level="info", lifespan="on", access_log=False, ws=WEBSOCKETS
+        )
         _AnnouncingServer(config, banner(settings, runtime, sock.getsockname()[1])).run(sockets=[sock])
     finally:
         runtime.close()

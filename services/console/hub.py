@@ -48,11 +48,16 @@ class ConsoleClient:
         self.frames.append(frame)
         self.ready.set()
 
-    async def next_frame(self) -> str:
-        """The oldest queued frame, waiting for one if there is none."""
-        while not self.frames:
+    async def next_frame(self, timeout_s: float) -> str | None:
+        """The oldest queued frame, waiting up to ``timeout_s`` for one if there is none (then None).
+        A queued frame costs no timer: at 50 frames a second for each browser, timers would add up."""
+        if not self.frames:
             self.ready.clear()
-            await self.ready.wait()
+            try:
+                async with asyncio.timeout(timeout_s):
+                    await self.ready.wait()
+            except TimeoutError:
+                return None
         self.sent += 1
         return self.frames.popleft()
 

@@ -56,7 +56,8 @@ async def telemetry_socket(websocket: WebSocket) -> None:
         pass
     finally:
         hub.disconnect(client)
-        pump.cancel()
+        pump.cancel()  # it may be waiting on a browser that stopped reading
+        await asyncio.gather(pump, return_exceptions=True)
 
 
 async def _pump(websocket: WebSocket, hub: ConsoleHub, client: ConsoleClient) -> None:
@@ -65,16 +66,13 @@ async def _pump(websocket: WebSocket, hub: ConsoleHub, client: ConsoleClient) ->
     stats_due = time.monotonic() + STATS_EVERY_S
     try:
         while True:
-            try:
-                frame = await asyncio.wait_for(client.next_frame(), STATS_EVERY_S)
-            except TimeoutError:
-                frame = None
+            frame = await client.next_frame(STATS_EVERY_S)
             if frame is not None:
                 await websocket.send_text(frame)
             if time.monotonic() >= stats_due:
                 stats_due = time.monotonic() + STATS_EVERY_S
                 await websocket.send_text(_text({"type": "stats", "sent": client.sent, "dropped": client.dropped}))
-    except (WebSocketDisconnect, RuntimeError):  # the browser left while a frame was going out
+    except (WebSocketDisconnect, RuntimeError, OSError):  # the browser left while a frame was going out
         return
 
 

@@ -173,27 +173,33 @@ def console_bench_section(root: Path) -> Section:
 
     def render() -> str:
         doc = read_measurement(root, "live-console")
-        c = doc["figures"]["console"]
+        f, c = doc["figures"], doc["figures"]["console"]
         lag = lambda d: f"{d['p50']:.2f} / {d['p99']:.2f} / {d['max']:.1f}"
+        cpu = c["mill_process_cpu"]
         rows = [
-            ["no console client", lag(c["lag_ms_none"]), "—", "—"],
+            ["no console client", lag(c["lag_ms_none"]), f"{cpu['none']:.3f}", "—", "—"],
             [
                 f"{c['clients']} clients, {c['stalled_clients']} of them stalled",
                 lag(c["lag_ms_clients"]),
+                f"{cpu['clients']:.3f}",
                 ", ".join(f"{v:g}" for v in c["reader_frames_per_s"]),
                 ", ".join(str(v) for v in c["stalled_dropped_frames"]),
             ],
         ]
-        per_phase = ", ".join(f"{p['p99']:.2f}" + (" (clients)" if p["clients"] else "") for p in c["phase_lag_p99_ms"])
+        headers = ["phase", "lag p50 / p99 / max (ms)", "CPU of the mill's process (cores)"]
+        headers += ["frames/s of the slowest reader", "frames the stalled one lost"]
+        paired = c["paired_p99_ratios"]
+        load = f["load_average_1min"]
         return (
-            table(
-                ["phase", "lag p50 / p99 / max (ms)", "frames/s of the slowest reader", "frames the stalled one lost"],
-                rows,
-            )
-            + f"\n\nlag p99 with the clients / without: **{c['lag_p99_ratio']:.3f}** (bar: at most 1.2). "
+            table(headers, rows)
+            + f"\n\nlag p99 with the clients / without: **{c['lag_p99_ratio']:.3f}** over all phases, "
+            + f"median {float(np.median(paired)):.3f} of the rounds' ratios ({', '.join(f'{r:g}' for r in paired)}); "
+            + "bar: at most 1.2. "
             + f"{c['rounds']} rounds of {c['phase_s']:g} s each way, {c['frame_rate_hz']:g} frames/s per browser, "
-            + f"telemetry at {doc['figures']['telemetry_rate_hz']:g} Hz; "
-            + f"p99 of each phase in order: {per_phase} ms.\n\n"
+            + f"telemetry at {f['telemetry_rate_hz']:g} Hz; the clients' own process used "
+            + f"{c['client_process_cpu']:.3f} cores. The bare peer's p99 over the run: "
+            + f"{f['bare_pacer_lag_ms']['p99']:.2f} ms; load average {load['start']:.1f} at the start, "
+            + f"{load['end']:.1f} at the end (other work on this 2-core machine).\n\n"
             + provenance(doc)
         )
 

@@ -20,7 +20,7 @@ from services.bus import keys
 from services.bus.zenoh_bus import build_config
 from services.regress.screenshot import CHROMIUM, FLAGS
 from services.runtime import Runtime
-from services.server import bind_socket
+from services.server import WEBSOCKETS, bind_socket
 from services.settings import Settings
 
 STARTUP_TIMEOUT_S = 180  # a fresh checkout compiles the numba kernels (~20 s) and synthesises six controllers
@@ -98,7 +98,9 @@ def running_server(archive_dir: Path, **overrides):
         runtime.wait_ready()  # no worker process is still importing when the tests measure latencies
         sys.setswitchinterval(0.001)  # as `millsim serve` does
         server = uvicorn.Server(
-            uvicorn.Config(create_app(settings, runtime), log_level="warning", timeout_graceful_shutdown=5)
+            uvicorn.Config(
+                create_app(settings, runtime), log_level="warning", timeout_graceful_shutdown=5, ws=WEBSOCKETS
+            )
         )
         thread = threading.Thread(target=server.run, kwargs={"sockets": [sock]}, name="uvicorn", daemon=True)
         thread.start()

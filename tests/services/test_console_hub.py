@@ -66,7 +66,7 @@ def test_a_client_that_does_not_read_keeps_its_newest_frames_and_costs_the_other
 
         async def read_all():
             while True:
-                received.append(json.loads(await reader.next_frame()))
+                received.append(json.loads(await reader.next_frame(5.0)))
 
         task = asyncio.create_task(read_all())
 
@@ -96,7 +96,7 @@ def test_events_before_a_client_connects_are_sent_to_it_first_and_telemetry_is_n
 
     async def first_frames():
         client = hub.connect()
-        return [json.loads(await client.next_frame()) for _ in range(2)], len(client.frames)
+        return [json.loads(await client.next_frame(1.0)) for _ in range(2)], len(client.frames)
 
     frames, left = asyncio.run(first_frames())
     assert [f["detail"] for f in frames] == ["first", "second"] and left == 0

@@ -242,7 +242,7 @@ async function pollState() {
     const lag = state.lag_ms;
     $("lag").textContent = lag.p50 === null ? "–" : `${lag.p50.toFixed(2)} / ${lag.p99.toFixed(2)}`;
     $("drops").textContent = state.telemetry.samples_dropped + state.telemetry.dropped;
-    const problem = state.reason || state.last_error;
+    const problem = faultLine(state.fault) || state.last_error;
     $("error-line").hidden = !problem;
     $("error-line").textContent = problem || "";
     showPending(state.pending);
@@ -260,6 +260,24 @@ async function pollState() {
   setTimeout(pollState, 1000);
 }
 
+// A schedule that faulted too often (GET /mill/state's `fault`, where the server reports one).
+function faultLine(fault) {
+  if (!fault) return "";
+  return `faulted: ${fault.name}: ${fault.reason} (${fault.faults} faults in ${fault.window_s} s); ${fault.action} since ${fault.since_utc}`;
+}
+
+// Optional endpoints, found in the server's OpenAPI document rather than assumed.
+let canCancelCoil = false;
+
+async function detectEndpoints() {
+  try {
+    const paths = (await api("GET", "/openapi.json")).paths;
+    canCancelCoil = Boolean(paths["/mill/schedule/pending"] && paths["/mill/schedule/pending"].delete);
+  } catch (_) {
+    canCancelCoil = false;
+  }
+}
+
 function showPending(pending) {
   const parts = [];
   if (pending && pending.schedule) parts.push(`coil ${pending.schedule.name} synthesizing since ${pending.schedule.since_utc}`);
@@ -267,7 +285,17 @@ function showPending(pending) {
     for (const [n, name] of Object.entries(pending.controllers)) parts.push(`looper ${n}: ${name} synthesizing`);
   }
   $("pending-line").hidden = parts.length === 0;
-  $("pending-line").textContent = parts.join("; ");
+  $("pending-text").textContent = parts.join("; ");
+  $("coil-cancel").hidden = !(canCancelCoil && pending && pending.schedule);
+}
+
+async function cancelCoil() {
+  try {
+    const cancelled = await api("DELETE", "/mill/schedule/pending");
+    show($("coil-result"), `coil change to ${cancelled.name || "the pending schedule"} cancelled`);
+  } catch (error) {
+    show($("coil-result"), refusal(error), true);
+  }
 }
 
 // --- controls ----------------------------------------------------------------------------------------
@@ -418,7 +446,8 @@ async function start() {
   $("schedule-switch").addEventListener("click", changeCoil);
   $("scenario-select").addEventListener("change", describeScenario);
   $("run-post").addEventListener("click", postRun);
-  await Promise.all([setUpToken(), loadSchedules(), loadScenarios()]);
+  $("coil-cancel").addEventListener("click", cancelCoil);
+  await Promise.all([setUpToken(), loadSchedules(), loadScenarios(), detectEndpoints()]);
   await pollState();
   connectTelemetry();
   requestAnimationFrame(render);
