@@ -13,8 +13,16 @@ from pathlib import Path
 from millsim.errors import MillsimError
 from services.archive.export import export_csv
 from services.archive.reader import archive_info
+from services.bus.keys import DEFAULT_MILL
+from services.progress import progress_bar, spinner
 from services.shipped import BASELINES_DIR, SCENARIOS_DIR, schedule_file
-from services.tables import format_kpi_report, format_linear_model, format_synthesis, format_trim_table
+from services.tables import (
+    format_archive_info,
+    format_kpi_report,
+    format_linear_model,
+    format_synthesis,
+    format_trim_table,
+)
 
 
 def _print_json(obj) -> None:
@@ -34,7 +42,8 @@ def cmd_linearize(args) -> None:
 def cmd_synth(args) -> None:
     from services.analysis import synthesis_report
 
-    report = synthesis_report(schedule_file(args.schedule), args.looper, args.at, args.controller)
+    with spinner(f"synthesising {args.controller} for looper {args.looper} (LMI, Clarabel)"):
+        report = synthesis_report(schedule_file(args.schedule), args.looper, args.at, args.controller)
     if args.json:
         _print_json(report)
     else:
@@ -44,7 +53,8 @@ def cmd_synth(args) -> None:
 def cmd_simulate(args) -> None:
     from services.analysis import simulate_report
 
-    report, runs = simulate_report(args.scenario, args.controllers)
+    with progress_bar(f"simulating {Path(args.scenario).stem}") as progress:
+        report, runs = simulate_report(args.scenario, args.controllers, progress)
     if args.plot:
         from services.plots import plot_runs
 
@@ -68,8 +78,19 @@ def cmd_serve(args) -> None:
     serve(args)
 
 
+def cmd_watch(args) -> None:
+    from services.bus.zenoh_bus import DEFAULT_LISTEN
+    from services.watch import watch
+
+    watch(args.connect or list(DEFAULT_LISTEN), args.mill, args.seconds)
+
+
 def cmd_archive_info(args) -> None:
-    _print_json(archive_info(args.file).to_json())
+    info = archive_info(args.file).to_json()
+    if args.json:
+        _print_json(info)
+    else:
+        print(format_archive_info(info))
 
 
 def cmd_archive_export(args) -> None:
@@ -134,10 +155,19 @@ def build_parser() -> argparse.ArgumentParser:
     _add_serve_arguments(p)
     p.set_defaults(func=cmd_serve)
 
+    p = sub.add_parser("watch", help="the live loopers in the terminal, from the mill's Zenoh telemetry")
+    p.add_argument(
+        "--connect", action="append", metavar="ENDPOINT", help="the mill's Zenoh endpoint (tcp/127.0.0.1:7447)"
+    )
+    p.add_argument("--mill", default=DEFAULT_MILL)
+    p.add_argument("--seconds", type=float, help="stop after this long (default: until Ctrl-C)")
+    p.set_defaults(func=cmd_watch)
+
     p = sub.add_parser("archive", help="MCAP archive tools")
     asub = p.add_subparsers(dest="archive_command", required=True)
-    c = asub.add_parser("info")
+    c = asub.add_parser("info", help="channels, counts, duration, coil, schedule and controllers of an archive")
     c.add_argument("file")
+    c.add_argument("--json", action="store_true", help="everything, metadata included, as one JSON object")
     c.set_defaults(func=cmd_archive_info)
     c = asub.add_parser("export")
     c.add_argument("file")
@@ -178,6 +208,12 @@ def _add_serve_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--schedule", help="the first coil's schedule: a file, or the name of a shipped one")
     p.add_argument("--archive-dir")
     p.add_argument("--telemetry-rate-hz", type=float)
+    p.add_argument(
+        "--foxglove-listen",
+        metavar="HOST:PORT",
+        help="serve the live telemetry to Foxglove (WebSocket, no authentication) on HOST:PORT; off by default",
+    )
+    p.add_argument("--reports-dir", help="where GET /reports/latest looks for regression reports (default reports)")
 
 
 def main(argv=None) -> None:
@@ -189,6 +225,8 @@ def main(argv=None) -> None:
         sys.exit(2)
     except BrokenPipeError:
         sys.exit(0)
+    except KeyboardInterrupt:  # Ctrl-C: the server has already stopped cleanly; no traceback
+        sys.exit(130)
 
 
 if __name__ == "__main__":

@@ -10,8 +10,10 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import logging
+import time
 
 from services.bus.zenoh_bus import ZenohBus
+from services.console.hub import ConsoleHub
 from services.live.coils import CoilPlan, DesignPool, design_coil
 from services.live.config import LiveConfig
 from services.live.mill import LiveMill
@@ -35,6 +37,10 @@ class Runtime:
         self.designer: DesignPool | None = None
         self.jobs: RunQueue | None = None
         self.default_schedule: StoredSchedule | None = None
+        self.console = ConsoleHub(
+            settings.record_every * LIVE_CONTROL_PERIOD_S, settings.console_rate_hz, settings.console_queue_frames
+        )
+        self.foxglove = None  # FoxgloveLive with --foxglove-listen
 
     def start(self) -> None:
         """Open in dependency order; a refusal (schedule, port, config) is one MillsimError line."""
@@ -60,13 +66,24 @@ class Runtime:
         except ValueError as exc:
             raise SettingsError(f"zenoh: {exc}") from None
         self.designer = DesignPool()
-        self.mill = LiveMill(live_config(s), self.bus, self.designer)
-        design = design_coil(plan)  # imports the synthesis stack: the heap is complete before it is frozen
+        self.foxglove = open_foxglove(s)
+        taps = [self.console.offer] + ([self.foxglove.offer] if self.foxglove else [])
+        self.mill = LiveMill(live_config(s), self.bus, self.designer, taps)
+        _log.info(
+            "millsim: synthesising the first coil's controllers (%s, %s on every looper)",
+            plan.schedule.name,
+            s.controller,
+        )
+        # imports the synthesis stack: the heap is complete before it is frozen
+        design = design_coil(plan, on_looper=_report_design)
         tune_for_real_time()  # before the mill rolls: the collection walks a million objects
         self.mill.start()
         # on a fresh checkout the first coil compiles the kernel into numba's cache, so the run workers
         # started after it load the kernel instead of compiling it once more each
+        _log.info("millsim: loading the engine (the first start compiles it into numba's cache: about a minute)")
+        started = time.perf_counter()
         self.mill.install_coil(design)
+        _log.info("millsim: engine ready in %.1f s; the mill is rolling", time.perf_counter() - started)
         self.bus.on_setpoint(self.mill.on_bus_setpoint)
         self.bus.serve_state(self.mill.state)
         self.jobs = RunQueue(s.archive_dir, s.mill, s.workers, s.max_queued_runs)
@@ -80,6 +97,7 @@ class Runtime:
     def close(self) -> None:
         for part, stop in (
             (self.mill, "close"),
+            (self.foxglove, "close"),
             (self.bus, "close"),
             (self.designer, "shutdown"),
             (self.jobs, "close"),
@@ -89,6 +107,24 @@ class Runtime:
                     getattr(part, stop)()
                 except Exception:  # noqa: BLE001 - stop the rest whatever one part does
                     _log.exception("stopping %s failed", type(part).__name__)
+
+
+def _report_design(number: int, controller, seconds: float) -> None:
+    gamma = "" if controller.gamma is None else f", gamma {controller.gamma:.3f}"
+    _log.info("millsim:   looper %d: %s%s (%.1f s)", number, controller.name, gamma, seconds)
+
+
+def open_foxglove(s: Settings):
+    """The Foxglove WebSocket server ``--foxglove-listen`` asks for, or None; a refusal is one line."""
+    if s.foxglove_address is None:
+        return None
+    from services.foxglove_live import FoxgloveLive  # the SDK's native library only when it is asked for
+
+    host, port = s.foxglove_address
+    try:
+        return FoxgloveLive(host, port, s.mill)
+    except RuntimeError as exc:  # the SDK's FoxgloveError for a taken port or a bad host
+        raise SettingsError(f"setting foxglove_listen={s.foxglove_listen!r}: cannot listen: {exc}") from None
 
 
 def live_config(s: Settings) -> LiveConfig:
