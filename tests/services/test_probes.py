@@ -58,7 +58,7 @@ async def get(app, runtime, path: str) -> httpx.Response:
 def test_scenarios_lists_every_shipped_scenario_with_its_loopers_and_controllers(client):
     listed = {s["name"]: s for s in client.get("/scenarios").json()}
     files = sorted(SCENARIOS_DIR.glob("*.yaml"))
-    assert sorted(listed) == [p.stem for p in files]
+    assert sorted(listed) == sorted(p.stem for p in files)
     fig5 = listed["paper-fig5"]
     assert fig5["loopers"] == [4]
     assert fig5["controllers"] == list(load_scenario(SCENARIOS_DIR / "paper-fig5.yaml").controllers)
