@@ -144,6 +144,7 @@ def _start_coil(
         substeps=scenario.substeps,
         cascade=scenario.speed_cascade,
         record_every=scenario.record_every,
+        control_delay_periods=scenario.control_delay_periods,
     )
     sim.k = k0
     return sim, DisturbanceTable(scenario, p, sim.op, seed)

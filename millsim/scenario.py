@@ -13,6 +13,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 from millsim.documents import read_yaml
 from millsim.errors import ScenarioError
 from millsim.schedule import load_schedule
+from millsim.sim.slots import MAX_DELAY_PERIODS
 from millsim.validation import describe_validation_error
 
 Positive = Annotated[float, Field(gt=0)]
@@ -206,6 +207,8 @@ class Scenario(_Model):
     seed: int = 0
     seeds: list[int] | None = None
     speed_cascade: bool = False
+    # computation delay: the command computed from the sample at period k acts on the actuators from k + d
+    control_delay_periods: int = Field(0, ge=0, le=MAX_DELAY_PERIODS, strict=True)
     kpi_window_start_s: float | None = Field(None, ge=0)
     controllers: list[str | ControllerSet] = Field(min_length=1)
     disturbances: list[Disturbance] = []

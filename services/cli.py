@@ -180,6 +180,9 @@ def _add_serve_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--schedule", help="the first coil's schedule: a file, or the name of a shipped one")
     p.add_argument("--archive-dir")
     p.add_argument("--telemetry-rate-hz", type=float)
+    p.add_argument(
+        "--control-delay-periods", type=int, help="computation delay of the looper controllers, in control periods"
+    )
 
 
 def main(argv=None) -> None:

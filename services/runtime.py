@@ -99,6 +99,7 @@ def live_config(s: Settings) -> LiveConfig:
         period_s=LIVE_CONTROL_PERIOD_S,
         block_periods=s.block_periods,
         record_every=s.record_every,
+        control_delay_periods=s.control_delay_periods,
         archive_dir=s.archive_dir if s.live_archive else None,
         archive_every=archive_every,
         archive_segment_s=s.live_archive_segment_s,

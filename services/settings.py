@@ -19,6 +19,7 @@ from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 
 from millsim.control.base import CONTROLLERS
 from millsim.errors import MillsimError
+from millsim.sim.slots import MAX_DELAY_PERIODS
 from services.bus.zenoh_bus import DEFAULT_LISTEN
 from services.shipped import DEFAULT_SCHEDULE
 
@@ -69,6 +70,8 @@ class Settings(BaseSettings):
     telemetry_rate_hz: float = Field(100.0, gt=0, le=1000)
     telemetry_queue_size: int = Field(20000, ge=100)
     block_s: float = Field(0.005, ge=LIVE_CONTROL_PERIOD_S, le=0.1)
+    # the command computed from the sample at period k acts on the actuators from k + this
+    control_delay_periods: int = Field(0, ge=0, le=MAX_DELAY_PERIODS)
     workers: int = Field(default_factory=_default_workers, ge=1, le=64)
     max_queued_runs: int = Field(64, ge=1, le=4000)
     max_run_sim_s: float = Field(3600.0, gt=0)
@@ -147,6 +150,7 @@ SERVE_FLAGS = (
     "schedule",
     "archive_dir",
     "telemetry_rate_hz",
+    "control_delay_periods",
 )
 
 

@@ -3,7 +3,8 @@
 The engine samples each looper controller at the control period ``T`` and holds its command (zero-order
 hold). This module builds the linear map of one period of that loop around the operating point and
 returns its spectral radius; the loop is stable when it is below 1. It follows the kernel's order of
-operations (``_looper_outputs`` in :mod:`millsim.sim.kernel`):
+operations (``control`` in :mod:`millsim.sim.control_kernel`, and its numpy twin
+:mod:`millsim.control.mill_controller`):
 
 1. the augmented state ``x_k = [q, theta, omega, p, sigma, T_u, V_R]`` is sampled; the integrators
    ``q`` and ``p`` are the controller's own, advanced by forward Euler after the output,

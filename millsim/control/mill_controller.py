@@ -17,9 +17,15 @@ period, for every looper, downstream first:
 5. ``u_nom`` for the next period: what reached the actuators, less ``u1`` itself;
 6. the integrators: ``q += T (theta - theta_r)``, ``p += T (sigma + bias - sigma_r)``.
 
+With a computation delay of ``d`` periods the command of step 4 (the torque less its feed-forward and the
+relative speed correction, with the ``u_nom`` of step 5) waits in a queue, and the one computed ``d``
+periods ago acts instead, on this period's feed-forward; the queue starts empty, i.e. at the trim. So
+``u_nom`` is always what acted on the plant less its own ``u1``, as ``millsim.control.delay`` assumes.
+
 The last stand has no looper downstream and runs at its feed-forward speed.
 """
 
+from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Protocol
@@ -46,6 +52,7 @@ class ControllerSettings(Protocol):
     angle_lost: np.ndarray  # 0 or 1
     sigma_bias: np.ndarray
     cascade: np.ndarray  # one entry, 0 or 1
+    delay_periods: np.ndarray  # whole control periods, fixed for a run
 
 
 @dataclass(frozen=True)
@@ -59,6 +66,16 @@ class ControlOutput:
     s: np.ndarray
 
 
+@dataclass(frozen=True)
+class Command:
+    """One looper's command: the torque reference less its feed-forward (N*m), the relative speed
+    correction of its stand, and the ``u_nom`` (paper units) that acting it gives the ISMC."""
+
+    torque_dev_nm: float
+    speed_rel: float
+    u_nom: np.ndarray
+
+
 class MillController:
     """The looper controllers of one mill with their state (integrators, angle estimates, surfaces)."""
 
@@ -69,6 +86,8 @@ class MillController:
         self.q, self.p, self.theta_est = np.zeros(m), np.zeros(m), np.zeros(m)
         self.u_nom = np.zeros((m, 2))
         self.surfaces = [SlidingSurface(d.A, d.B) for d in self.designs]
+        trim = Command(0.0, 0.0, np.zeros(2))
+        self.pending = [deque([trim] * int(d)) for d in settings.delay_periods]  # oldest last
 
     def step(self, x: np.ndarray, period_s: float) -> ControlOutput:
         """Sample every looper at the plant state ``x`` (``millsim.physics.mill.Layout``, SI), once."""
@@ -90,14 +109,25 @@ class MillController:
             correction = np.clip(correction_si, -st.speed_corr_limit[j], st.speed_corr_limit[j])
             applied = correction / st.speed_ff[j] + (applied_downstream if st.cascade[0] else 0.0)
             applied_downstream = applied
-            u[lay.torque_ref][j], u[lay.speed_ref][j] = torque, st.speed_ff[j] * (1.0 + applied)
             applied_si = np.array([torque - st.torque_ff[j], st.speed_ff[j] * applied])
-            self.u_nom[j] = applied_si / PAPER_INPUT_SI_PER_UNIT - u1[j]
+            acting = self._acting(j, Command(applied_si[0], applied, applied_si / PAPER_INPUT_SI_PER_UNIT - u1[j]))
+            u[lay.torque_ref][j] = st.torque_ff[j] + acting.torque_dev_nm
+            u[lay.speed_ref][j] = st.speed_ff[j] * (1.0 + acting.speed_rel)
+            self.u_nom[j] = acting.u_nom
             self.q[j] += period_s * xa[1]
             self.p[j] += period_s * xa[4]
             self.theta_est[j] += period_s * x[lay.omega][j]  # dead reckoning, for when the sensor is lost
         u[lay.speed_ref][m] = st.speed_ff[m]
         return ControlOutput(u, u0, u1, s)
+
+    def _acting(self, j: int, computed: Command) -> Command:
+        """The command that acts on looper ``j``'s actuators this period: ``computed``, or with a delay the
+        one computed that many periods ago (``computed`` waits in its place)."""
+        queue = self.pending[j]
+        if not queue:
+            return computed
+        queue.appendleft(computed)
+        return queue.pop()
 
     def _augmented_state(self, x: np.ndarray, j: int) -> np.ndarray:
         """Looper ``j``'s augmented state of eq (21) in the paper's units, after updating its angle estimate."""

@@ -30,12 +30,14 @@ class DisturbanceSource(Protocol):
 
 @dataclass(frozen=True)
 class BatchMember:
-    """One run of a batch: the mill, its looper controllers and its disturbances."""
+    """One run of a batch: the mill, its looper controllers and its disturbances; its own speed cascade and
+    computation delay (``Simulation``'s of the same names)."""
 
     params: MillParams
     controllers: list[LooperController]
     disturbances: DisturbanceSource
     cascade: bool = False
+    control_delay_periods: int = 0
 
 
 class BatchSimulation:
@@ -59,6 +61,7 @@ class BatchSimulation:
                 substeps=substeps,
                 cascade=m.cascade,
                 record_every=record_every,
+                control_delay_periods=m.control_delay_periods,
             )
             for m in members
         ]

@@ -16,6 +16,7 @@ from millsim.sim.rows import at, member_columns, row_layout
 from millsim.sim.slots import (
     B_ANGLE_LOST,
     B_CASCADE,
+    B_DELAY,
     B_EPSILON,
     B_G_PROJ,
     B_GA,
@@ -35,6 +36,7 @@ from millsim.sim.slots import (
     CS_GAX,
     CS_GR,
     CS_P,
+    CS_PENDING,
     CS_Q,
     CS_S,
     CS_STARTED,
@@ -43,6 +45,7 @@ from millsim.sim.slots import (
     CS_U1,
     CS_ULAST,
     CS_UNOM,
+    PENDING_ENTRY,
     ROW,
     U_ROWS,
     U_SPEED,
@@ -66,7 +69,8 @@ def control(xw, csc, bankc, period, width, mw, uw):
 
     u = u0 + u1 with u0 = K x (eq 24 shape) and, where sliding, the ISMC term of eqs (25)-(26). Looper j
     drives ATR j and the ASR of stand j; with the speed cascade a relative correction on stand j is
-    passed on to every stand upstream of it. ``mw`` = loopers * width.
+    passed on to every stand upstream of it. A looper with a computation delay of d periods sends the
+    command computed now to its actuators d periods later (``_delay_commands``). ``mw`` = loopers * width.
     """
     _looper_outputs(xw, csc, bankc, period, width, mw, uw)
     for j in range(mw // width - 2, -1, -1):  # downstream first: the cascade runs upstream
@@ -81,6 +85,39 @@ def control(xw, csc, bankc, period, width, mw, uw):
         csc[at(CS_THETA_EST, q)] += period * xw[at(X_OMEGA, q)]
     for q in range(mw, mw + width):  # the last stand has no looper downstream
         uw[at(U_SPEED, q)] = bankc[at(B_SPEED_FF, q)]
+    delayed = False
+    for q in range(mw):
+        delayed |= bankc[at(B_DELAY, q)] != 0.0
+    if delayed:  # a chunk without delay skips the queues entirely: its commands act as computed
+        _delay_commands(csc, bankc, mw, uw)
+
+
+@compiled()
+def _delay_commands(csc, bankc, mw, uw):
+    """Computation delay: the command just computed joins the looper's queue, and the one computed ``d``
+    periods ago acts instead, with the u_nom it gave (so the ISMC integrates what acted on the plant).
+
+    Queued are the torque reference less its feed-forward and the relative speed correction, applied to
+    the feed-forward of the period they act in: an empty queue (zeros) is the trim, and a set-up change
+    of the feed-forward acts at once, as it does without delay.
+    """
+    for q in range(mw):
+        delay = int(bankc[at(B_DELAY, q)])
+        if delay == 0:
+            continue
+        torque_ff, speed_ff = bankc[at(B_TORQUE_FF, q)], bankc[at(B_SPEED_FF, q)]
+        oldest = CS_PENDING + (delay - 1) * PENDING_ENTRY
+        torque_dev, applied_rel = csc[at(oldest, q)], csc[at(oldest + 1, q)]
+        unom0, unom1 = csc[at(oldest + 2, q)], csc[at(oldest + 3, q)]
+        for slot in range(oldest - 1, CS_PENDING - 1, -1):  # every entry one place older
+            csc[at(slot + PENDING_ENTRY, q)] = csc[at(slot, q)]
+        csc[at(CS_PENDING, q)] = uw[at(U_TORQUE, q)] - torque_ff  # the newest: this period's command
+        csc[at(CS_PENDING + 1, q)] = csc[at(CS_APPLIED_REL, q)]
+        csc[at(CS_PENDING + 2, q)], csc[at(CS_PENDING + 3, q)] = csc[at(CS_UNOM, q)], csc[at(CS_UNOM + 1, q)]
+        uw[at(U_TORQUE, q)] = torque_ff + torque_dev
+        uw[at(U_SPEED, q)] = speed_ff * (1.0 + applied_rel)
+        csc[at(CS_APPLIED_REL, q)] = applied_rel
+        csc[at(CS_UNOM, q)], csc[at(CS_UNOM + 1, q)] = unom0, unom1
 
 
 @compiled(inline=True)

@@ -58,7 +58,7 @@ class Bank:
     ``table`` is (``slots.BANK_SLOTS``, n_stands), the kernel's slots by looper (``speed_ff`` by stand,
     ``cascade`` in column 0); every attribute below is a numpy view into it, so writing
     ``bank.sigma_bias[j] = ...`` changes what the kernel reads. Flags (``sliding``, ``angle_lost``,
-    ``cascade``) are stored as 0.0 / 1.0.
+    ``cascade``) are stored as 0.0 / 1.0, and so is ``delay_periods``, a whole number of control periods.
     """
 
     def __init__(self, table: np.ndarray):
@@ -83,6 +83,7 @@ class Bank:
         self.torque_min, self.torque_max = row("torque_min"), row("torque_max")
         self.angle_lost, self.sigma_bias = row("angle_lost"), row("sigma_bias")
         self.cascade = row("cascade", 1)
+        self.delay_periods = row("delay")
 
     def set_controller(self, j: int, controller: LooperController) -> None:
         self.gain[j], self.sliding[j], self.rho[j], self.epsilon[j] = (
@@ -95,8 +96,25 @@ class Bank:
         self.ga[j], self.gb[j] = controller.G @ controller.A, controller.G @ controller.B
 
 
-def pack_bank(p: MillParams, op: OperatingPoint, controllers: list[LooperController], cascade: bool) -> Bank:
-    """A fresh controller table for a mill at its operating point, no faults, no limits."""
+def check_delay_periods(periods) -> int:
+    """``periods`` as the whole number of control periods of a computation delay, or a one-line ScenarioError.
+
+    >>> check_delay_periods(2)
+    2
+    """
+    whole = isinstance(periods, (int, np.integer)) and not isinstance(periods, bool)
+    if not whole or not 0 <= periods <= slots.MAX_DELAY_PERIODS:
+        raise ScenarioError(
+            f"control_delay_periods: {periods!r} is not a whole number of periods from 0 to {slots.MAX_DELAY_PERIODS}"
+        )
+    return int(periods)
+
+
+def pack_bank(
+    p: MillParams, op: OperatingPoint, controllers: list[LooperController], cascade: bool, delay_periods: int = 0
+) -> Bank:
+    """A fresh controller table for a mill at its operating point, no faults, no limits; every looper's
+    command acts ``delay_periods`` control periods after the sample it is computed from."""
     bank = Bank(np.zeros((slots.BANK_SLOTS, p.n_stands)))
     for j, controller in enumerate(controllers):
         bank.set_controller(j, controller)
@@ -104,6 +122,7 @@ def pack_bank(p: MillParams, op: OperatingPoint, controllers: list[LooperControl
     bank.torque_ff[:], bank.speed_ff[:] = op.torque_nm, op.roll_speed_m_s
     bank.speed_corr_limit[:], bank.torque_min[:], bank.torque_max[:] = np.inf, -np.inf, np.inf
     bank.cascade[0] = cascade
+    bank.delay_periods[:] = check_delay_periods(delay_periods)
     return bank
 
 
@@ -228,6 +247,9 @@ def member_block(
 class Simulation:
     """A mill under its looper controllers, advanced in blocks of control periods from the trim.
 
+    Each controller samples the plant once a period; its command acts on the actuators from the same
+    period, or ``control_delay_periods`` periods later (computation delay, 0 to ``slots.MAX_DELAY_PERIODS``).
+
     ``x``, ``cs`` and ``bank`` are views of the kernel's arrays (assigning ``x`` or ``cs`` copies into
     them); a Block's records are views of its advance's buffer (``EngineArrays.records``), fresh memory each
     advance unless the consumer gives the last one back (``release_records``).
@@ -242,6 +264,7 @@ class Simulation:
         substeps: int = 1,
         cascade: bool = False,
         record_every: int = 1,
+        control_delay_periods: int = 0,
     ):
         if len(controllers) != p.n_loopers:
             raise ScenarioError(f"controllers: {len(controllers)} given for {p.n_loopers} loopers")
@@ -256,7 +279,7 @@ class Simulation:
         self.batch = None  # the BatchSimulation whose arrays hold this run, once it joins one
         self._bind(EngineArrays(1, p.n_stands), 0)
         self._views[0][:] = self.op.x
-        self._views[2][...] = pack_bank(p, self.op, controllers, cascade).table
+        self._views[2][...] = pack_bank(p, self.op, controllers, cascade, control_delay_periods).table
 
     def _bind(self, arrays: EngineArrays, b: int) -> None:
         self._arrays, self._member = arrays, b

@@ -9,7 +9,7 @@ A chunk of ``width`` members keeps every quantity as a row of ``ROW`` floats: st
 of member ``b`` at ``row * ROW + i * width + b`` (``millsim.sim.rows``).
 
 >>> (B_GAIN, B_G_PROJ, B_GA, B_GB, B_SLIDING), BANK_SLOTS
-((0, 14, 28, 42, 46), 59)
+((0, 14, 28, 42, 46), 60)
 >>> CONTROLLER_STATE.span("gr")
 range(2, 4)
 """
@@ -17,6 +17,7 @@ range(2, 4)
 from dataclasses import dataclass
 from itertools import accumulate
 
+MAX_DELAY_PERIODS = 4  # the longest computation delay a controller may have, in control periods
 ROW = 72  # floats per row of a chunk: stands * members per chunk, padded to PAD, must fit (7 x 10 + 2)
 PAD = 8  # loops over a row run to a multiple of this (a vector width times LLVM's interleave)
 
@@ -101,7 +102,8 @@ PLANT_ROWS = PLANT.size
 
 # A member's controller table bank[slot, looper] (engine.Bank); speed_ff has a column per stand, cascade
 # uses column 0. Matrices are row-major: K and G = B+ (2x7), and all the sliding surface needs of the
-# nominal model (A, B): G A (2x7) and G B (2x2).
+# nominal model (A, B): G A (2x7) and G B (2x2). delay: the looper's computation delay in control periods
+# (0 ... MAX_DELAY_PERIODS), a whole number stored as a float like the flags.
 BANK = SlotTable(
     "bank",
     (
@@ -123,6 +125,7 @@ BANK = SlotTable(
             "angle_lost",
             "sigma_bias",
             "cascade",
+            "delay",
         ),
     ),
 )
@@ -144,12 +147,16 @@ BANK = SlotTable(
     B_ANGLE_LOST,
     B_SIGMA_BIAS,
     B_CASCADE,
+    B_DELAY,
 ) = BANK.offsets
 BANK_SLOTS = BANK.size
 
 # A member's controller state cs[column, looper]. gr: G [x(t0) + int(A x + B u_nom)], so that
 # s = G x - gr (eq 25); gax: G A x at the last sample; u_nom, u_last: the last nominal and applied
 # outputs; u0, u1, s (adjacent, as the records read them) and applied_rel: this period's outputs.
+# pending: the commands computed but not yet acting (computation delay), newest first, PENDING_ENTRY each:
+# the torque reference less its feed-forward, the relative speed correction and the u_nom (2) it gives.
+PENDING_ENTRY = 4  # floats per pending command: torque less feed-forward, relative speed correction, u_nom
 CONTROLLER_STATE = SlotTable(
     "controller state",
     (
@@ -165,6 +172,7 @@ CONTROLLER_STATE = SlotTable(
         ("u1", 2),
         ("s", 2),
         ("applied_rel", 1),
+        ("pending", PENDING_ENTRY * MAX_DELAY_PERIODS),
     ),
 )
 (
@@ -180,6 +188,7 @@ CONTROLLER_STATE = SlotTable(
     CS_U1,
     CS_S,
     CS_APPLIED_REL,
+    CS_PENDING,
 ) = CONTROLLER_STATE.offsets
 CS_SIZE = CONTROLLER_STATE.size
 

@@ -139,6 +139,7 @@ class MillState(BaseModel):
     schedule: dict[str, Any] | None
     telemetry_rate_hz: float
     block_s: float
+    control_delay_periods: int = Field(description="control periods between a sample and the command it gives acting")
     lag_ms: LagSummary
     overruns: int
     faults: int

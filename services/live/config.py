@@ -17,6 +17,7 @@ class LiveConfig:
     period_s: float = 1e-3
     block_periods: int = 5
     record_every: int = 10  # control periods per telemetry sample
+    control_delay_periods: int = 0  # a command acts this many control periods after the sample it came from
     archive_dir: Path | None = None  # None: no live archive
     archive_every: int = 1  # telemetry samples per archived sample
     archive_segment_s: float = 900.0  # simulated seconds per live archive file: a coil may roll for weeks

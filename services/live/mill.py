@@ -123,12 +123,7 @@ class LiveMill:
 
     def install_coil(self, design: CoilDesign) -> None:
         """Queue a designed coil; the pacing thread swaps it in between two blocks."""
-        sim = Simulation(
-            design.params,
-            list(design.controllers),
-            period_s=self.config.period_s,
-            record_every=self.config.record_every,
-        )
+        sim = self._simulation(design.params, design.controllers)
         if not self._kernel_warm:  # the first advance loads (or compiles) the kernel: not on the real-time loop
             Simulation(design.params, list(design.controllers), period_s=self.config.period_s).advance(
                 np.zeros((1, sim.layout.n_disturbances))
@@ -349,10 +344,17 @@ class LiveMill:
         self.last_error = detail
         self._event("fault", detail, status=status)
         design = replace(self._coil.design, params=sim.params, controllers=tuple(sim.controllers))
-        fresh = Simulation(
-            sim.params, list(sim.controllers), period_s=self.config.period_s, record_every=self.config.record_every
+        self._swap_coil(self._simulation(sim.params, sim.controllers), design)
+
+    def _simulation(self, params, controllers) -> Simulation:
+        """A coil's Simulation at its trim, sampled, recorded and delayed as the live mill is configured."""
+        return Simulation(
+            params,
+            list(controllers),
+            period_s=self.config.period_s,
+            record_every=self.config.record_every,
+            control_delay_periods=self.config.control_delay_periods,
         )
-        self._swap_coil(fresh, design)
 
     def _take_snapshot(self) -> None:
         sim = self._sim
@@ -386,6 +388,7 @@ class LiveMill:
             "rolling": snap is not None and self._pacer.is_alive(),
             "telemetry_rate_hz": self.config.telemetry_rate_hz,
             "block_s": self.config.periods_per_block * self.config.period_s,
+            "control_delay_periods": self.config.control_delay_periods,
             "lag_ms": self.lag.summary_ms(),
             "overruns": self.overruns,
             "faults": self.faults,

@@ -120,6 +120,7 @@ def open_coil_archive(config: LiveConfig, coil: Coil, part: int = 1) -> ArchiveW
         "seed": "none",
         "telemetry_rate_hz": repr(config.telemetry_rate_hz),
         "archive_rate_hz": repr(config.telemetry_rate_hz / config.archive_every),
+        "control_delay_periods": str(config.control_delay_periods),
         "controllers": metadata_text(controllers),
         "versions": metadata_text(package_versions()),
     }

@@ -355,3 +355,43 @@ def test_a_coil_change_naming_a_looper_the_schedule_lacks_is_refused_before_synt
     assert response.status_code == 422
     assert response.json()["detail"] == "loopers: 9 is not a looper of this mill (1..6)"
     assert client.get("/mill/state").json()["pending"]["schedule"] is None
+
+
+def test_the_live_mill_delays_its_commands_by_the_configured_periods(zenoh_endpoint, wait_for):
+    """With ``control_delay_periods`` = 1 the speed reference of looper 4's stand moves one period after the
+    command that moved it (the telemetry's u0 + u1, at 1 kHz)."""
+    import numpy as np
+
+    from tests.services.conftest import Collector
+
+    stored = ScheduleStore(None).add_file(SCHEDULES_DIR / "paper-table2.yaml")
+    design = design_coil(CoilPlan(stored.schedule, stored.id, stored.document, "ismc-hinf"))
+    bus = ZenohBus.open("delayed", listen=[zenoh_endpoint])
+    designer = cf.ThreadPoolExecutor(1)
+    mill = LiveMill(LiveConfig(mill="delayed", record_every=1, control_delay_periods=1), bus, designer)
+    session = zenoh.open(build_config("peer", listen=[], connect=[zenoh_endpoint]))
+    collector = Collector()
+    subscriber = session.declare_subscriber(keys.everything("delayed"), collector)
+    looper_key, stand_key = keys.looper_telemetry(4, "delayed"), keys.stand_telemetry(4, "delayed")
+    try:
+        mill.start()
+        mill.install_coil(design)
+        wait_for(lambda: mill.state()["rolling"], what="the mill to roll")
+        assert mill.state()["control_delay_periods"] == 1
+        step_t = mill.request_setpoint(4, sigma_mpa=9.0).result(timeout=10).t_s  # moves the commands
+        after = lambda key: [p for _, p in collector.of(key) if p["t"] > step_t + 0.01]
+        wait_for(lambda: min(len(after(looper_key)), len(after(stand_key))) > 300, timeout_s=20, what="samples")
+    finally:
+        mill.close()
+        subscriber.undeclare()
+        session.close()
+        bus.close()
+        designer.shutdown()
+    command = {p["t"]: p["u0"][1] + p["u1"][1] for p in after(looper_key)}  # cm/s
+    speed_ref = {p["t"]: p["speed_ref_m_s"] for p in after(stand_key)}
+    times = sorted(set(command) & set(speed_ref))[:300]
+    assert np.allclose(np.diff(times), 1e-3)  # consecutive periods (a lost sample would break the pairing)
+    moved = np.diff([speed_ref[t] for t in times])
+    commanded = 0.01 * np.diff([command[t] for t in times])
+    np.testing.assert_allclose(moved[1:], commanded[:-1], rtol=0, atol=1e-9)  # one period later
+    assert np.max(np.abs(moved - commanded)) > 1e-6  # and not in the same period

@@ -45,12 +45,12 @@ def test_fast_rhs_matches_the_reference(schedule):
         assert np.allclose(fast, ref, rtol=1e-9, atol=1e-9 * np.max(np.abs(ref)))
 
 
-def _closed_loop(scenario_file, label, seconds):
+def _closed_loop(scenario_file, label, seconds, delay_periods=0):
     scenario = load_scenario(SCENARIOS / scenario_file)
     p = build_mill(scenario, load_schedule(SCHEDULES / scenario.schedule))
     cs = next(c for c in scenario.controller_sets() if c.label == label)
     controllers = design_loopers(p, cs)
-    make = lambda: Simulation(p, controllers, period_s=scenario.control_period_s)
+    make = lambda: Simulation(p, controllers, period_s=scenario.control_period_s, control_delay_periods=delay_periods)
     dist = DisturbanceTable(scenario, p, make().op, scenario.seed).block(
         0, int(round(seconds / scenario.control_period_s))
     )
@@ -69,8 +69,9 @@ def _compare_with_solve_ivp(make, dist):
 
 
 @pytest.mark.slow
-def test_single_looper_engine_matches_solve_ivp_over_10_s():
-    make, dist = _closed_loop("paper-fig5.yaml", "ismc-hinf", 10.0)
+@pytest.mark.parametrize("delay_periods", [0, 1])
+def test_single_looper_engine_matches_solve_ivp_over_10_s(delay_periods):
+    make, dist = _closed_loop("paper-fig5.yaml", "ismc-hinf", 10.0, delay_periods)
     d_sigma, d_theta, block = _compare_with_solve_ivp(make, dist)
     assert d_sigma <= 1e-3 and d_theta <= 1e-3
     # the run was disturbed: the comparison is not of two flat lines
@@ -82,6 +83,17 @@ def test_coupled_engine_matches_solve_ivp_over_10_s():
     make, dist = _closed_loop("plantwide-paper.yaml", "ismc-hinf", 10.0)
     d_sigma, d_theta, _ = _compare_with_solve_ivp(make, dist)
     assert d_sigma <= 1e-3 and d_theta <= 1e-3
+
+
+@pytest.mark.slow
+def test_coupled_engine_with_one_period_of_delay_matches_solve_ivp():
+    make, dist = _closed_loop("plantwide-paper.yaml", "ismc-hinf", 4.0, delay_periods=1)
+    d_sigma, d_theta, block = _compare_with_solve_ivp(make, dist)
+    assert d_sigma <= 1e-3 and d_theta <= 1e-3
+    # the delay is in both: the same run without it differs by more than the tolerance
+    undelayed, _ = _closed_loop("plantwide-paper.yaml", "ismc-hinf", 4.0)
+    sigma = make().layout.sigma
+    assert np.max(np.abs(undelayed().advance(dist).x - block.x)[:, sigma]) / MPA > 1e-2
 
 
 def test_segment_is_the_papers_single_looper(paper_params):
