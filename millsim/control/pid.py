@@ -287,18 +287,35 @@ def _evaluate(prob, K, horizon_s, dt_s):
 
 
 def _feasible_start(scheme, prob, fixed, horizon_s, dt_s):
-    """Log10 starting gains: the fixed start (``PID_START_GAINS``), halved until feasible on this model
-    (at most 30 times)."""
+    """Log10 starting gains: the first feasible point of ``_start_candidates`` on this model."""
     spec = prob.scheme
-    x0 = np.log10([PID_START_GAINS[scheme][term.name] for term in spec.tuned])
-    for _ in range(_MAX_BACKOFFS + 1):
-        if x0.min() < np.log10(GAIN_BOUNDS[0]):
-            break
+    x_fixed = np.log10([PID_START_GAINS[scheme][term.name] for term in spec.tuned])
+    for x0 in _start_candidates(x_fixed):
         K = pid_gain_matrix(scheme, _full_gains(spec, x0, fixed))
         if _evaluate(prob, K, horizon_s, dt_s).violation == 0.0:
             return x0
-        x0 = x0 - np.log10(2.0)
     raise SynthesisError(f"controller: no feasible starting gains for scheme {scheme!r}")
+
+
+def _start_candidates(x_fixed):
+    """The fixed start (log10 gains), then halved (at most 30 times), then doubled (at most 30 times), all
+    within ``GAIN_BOUNDS``.
+
+    Halving comes first, so every model that found a start that way before doublings were added finds the
+    same one. Doubling is for a start too slow for the pole limit: at looper 1 of the shipped schedules the
+    fixed start leaves a pole near -0.26 1/s, which halving only slows further.
+
+    >>> [round(float(x[0]), 3) for x in _start_candidates(np.log10([4.0]))][:3]
+    [0.602, 0.301, 0.0]
+    """
+    lo, hi = np.log10(GAIN_BOUNDS)
+    octave = np.log10(2.0)
+    for x0, step, count in ((x_fixed, -octave, _MAX_BACKOFFS + 1), (x_fixed + octave, octave, _MAX_BACKOFFS)):
+        for _ in range(count):
+            if x0.min() < lo or x0.max() > hi:
+                break
+            yield x0
+            x0 = x0 + step  # step by step, as the halving always went: the same floats, so the same starts
 
 
 def _search(prob, scheme, x0, fixed, horizon_s, dt_s):

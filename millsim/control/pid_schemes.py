@@ -191,7 +191,8 @@ def pid_start_gains(A, scheme):
     Returns
     -------
     dict of str to float
-        Gains accepted by :func:`pid_gain_matrix` (before any halving :func:`millsim.control.pid.tune_pid` applies).
+        Gains accepted by :func:`pid_gain_matrix` (before :func:`millsim.control.pid.tune_pid` halves or doubles
+        them for a feasible start).
     """
     scheme_of(scheme)
     return {**PID_START_GAINS[scheme], **fixed_gains(scheme, A)}

@@ -16,7 +16,8 @@ from millsim.control.base import PAPER_C, PAPER_H, ControllerOptions, design_con
 from millsim.control.delay import spectral_radius_delayed
 from millsim.control.hinf import closed_loop
 from millsim.control.norms import hinf_norm
-from millsim.errors import SynthesisError
+from millsim.control.pid import tune_pid
+from millsim.control.pid_schemes import pid_gain_matrix, pid_start_gains
 from millsim.physics.linearize import looper_model
 from millsim.physics.trim import isolated_looper, printed_operating_point, trim_mill
 from millsim.schedule import load_schedule, to_params
@@ -30,21 +31,17 @@ pytestmark = pytest.mark.slow
 SHIPPED = ("paper-table2", "thin", "medium", "thick")
 DESIGNS = ("pid", "hinf", "ismc-hinf", "h2hinf", "ismc-h2hinf")
 BAND = ControllerOptions().pole_band_per_s
-# The PID tuning finds no feasible start here: its fixed start leaves a pole at about -0.26 1/s, beyond the
-# -1/3 1/s limit, and it only halves the gains, which slows that pole further (doubling them would do).
-PID_UNTUNABLE = {("paper-table2", 1), ("medium", 1), ("thick", 1)}
+# where the PID's fixed start leaves a pole slower than the -1/3 1/s limit, so the tuning starts from doubled gains
+PID_SLOW_START = [("paper-table2", 1), ("medium", 1), ("thick", 1)]
 
 
 def _points(names=("pid",)):
-    """(schedule, looper, operating point, design) cases; the PID's known failures are strict xfails."""
+    """(schedule, looper, operating point, design) cases."""
     where = [(schedule, looper, "trim") for schedule in SHIPPED for looper in range(1, 7)]
     for schedule, looper, at in where + [("paper-table2", 4, "printed")]:
         for name in names:
-            marks = []
-            if name == "pid" and (schedule, looper) in PID_UNTUNABLE:
-                marks = [pytest.mark.xfail(raises=SynthesisError, strict=True, reason="PID: no feasible start")]
             suffix = "" if at == "trim" else f"-{at}"
-            yield pytest.param(schedule, looper, at, name, marks=marks, id=f"{schedule}-{looper}{suffix}-{name}")
+            yield pytest.param(schedule, looper, at, name, id=f"{schedule}-{looper}{suffix}-{name}")
 
 
 @functools.cache
@@ -79,6 +76,17 @@ def test_mixed_design_beats_the_pid_criterion_inside_its_band(schedule, looper, 
     assert spectral_radius_delayed(model, mixed, 1e-3, 1) < 1.0
     assert mixed.gamma == pytest.approx(_gamma(model, mixed.K), rel=1e-9)
     assert mixed.gamma < _gamma(model, design_controller(name, model).K)
+
+
+@pytest.mark.parametrize(("schedule", "looper"), PID_SLOW_START)
+def test_the_pid_tunes_where_its_fixed_start_is_too_slow(schedule, looper):
+    model = _model(schedule, looper, "trim")
+    start = np.linalg.eigvals(model.A + model.B @ pid_gain_matrix("pid", pid_start_gains(model.A, "pid")))
+    assert -1.0 / 3.0 < start.real.max() < 0.0  # stable but too slow: halving the gains would slow it further
+    tuning = tune_pid(model.A, model.B, "pid")
+    poles = np.linalg.eigvals(model.A + model.B @ tuning.K)
+    assert poles.real.min() >= -1000.0 and poles.real.max() <= -1.0 / 3.0
+    assert max(tuning.robustness["ms_atr"], tuning.robustness["ms_asr"]) <= tuning.robustness["ms_limit"]
 
 
 @pytest.mark.parametrize(("schedule", "looper", "at", "name"), list(_points(DESIGNS)))
