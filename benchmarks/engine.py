@@ -16,6 +16,9 @@ Measures, in one run of this script:
   (memory-bound at N = 100) shows beside the engine's own;
 * ``rtf_batch_100_blocks_kept``: the batch of 100 keeping every Block to the end, so that each advance
   records into freshly mapped memory (what a consumer that keeps whole traces pays);
+* ``rtf_batch_100_own_plants``: the batch of 100 again, each member rolling its own perturbed mill (as a
+  robustness sweep does: deformation resistance +-20 % per stand, Young's modulus +-30 %, looper inertia
+  +-15 %, ATR and ASR time constants +-50 %, seeded), under the controllers designed at the nominal one;
 * ``speedup_vs_solve_ivp``: ``rtf_single`` over the real-time factor of
   ``millsim.sim.reference.integrate_reference`` (DOP853, rtol 1e-10, on ``millsim.physics.mill.rhs``,
   the numpy reference of the engine's controllers), timed over ``--peer-seconds`` of the disturbed run
@@ -37,6 +40,7 @@ import json
 import os
 import sys
 import time
+from dataclasses import replace
 from functools import partial
 from pathlib import Path
 
@@ -130,13 +134,44 @@ def batch_inputs(scenario, p, n_members: int, seconds: float) -> tuple[list, lis
     return tables, blocks
 
 
-def time_batch(scenario, p, controllers, tables, blocks, record_every: int | None = None, keep: bool = False) -> Clocks:
+def perturbed_mills(p, n_members: int) -> list:
+    """``n_members`` copies of the mill ``p`` with the sweep's parameters drawn off nominal (seeded)."""
+    rng = np.random.default_rng(15)
+    off = lambda size, spread: 1.0 + spread * rng.uniform(-1.0, 1.0, size)
+    mills = []
+    for _ in range(n_members):
+        q = p.with_stands(
+            deformation_resistance_pa=p.stands.deformation_resistance_pa * off(p.n_stands, 0.2),
+            asr_time_constant_s=p.stands.asr_time_constant_s * off(p.n_stands, 0.5),
+        ).with_loopers(
+            inertia_kg_m2=p.loopers.inertia_kg_m2 * off(p.n_loopers, 0.15),
+            atr_time_constant_s=p.loopers.atr_time_constant_s * off(p.n_loopers, 0.5),
+        )
+        mills.append(replace(q, strip=replace(q.strip, youngs_modulus_pa=q.strip.youngs_modulus_pa * off(1, 0.3)[0])))
+    return mills
+
+
+def own_plant_inputs(scenario, mills, seconds: float) -> tuple[list, list[np.ndarray]]:
+    """Disturbance tables of seeds 1..N, each on its member's mill, and their blocks (as ``batch_inputs``)."""
+    tables = [DisturbanceTable(scenario, q, trim_mill(q), seed) for seed, q in enumerate(mills, 1)]
+    n_total = int(round(seconds / scenario.control_period_s))
+    blocks = [
+        np.stack([t.block(k0, min(k0 + BLOCK_PERIODS, n_total)) for t in tables], axis=-1)
+        for k0 in range(0, n_total, BLOCK_PERIODS)
+    ]
+    return tables, blocks
+
+
+def time_batch(
+    scenario, p, controllers, tables, blocks, record_every: int | None = None, keep: bool = False, mills=None
+) -> Clocks:
     """Times of ``BatchSimulation.advance_with`` through ``blocks``; ``record_every`` overrides the scenario's.
     The returned Blocks are dropped at once and their buffer given back, as by a consumer that reduces each
     advance before the next (so the engine writes the same record buffer again), or with ``keep`` all kept
-    to the end."""
+    to the end; ``mills`` gives each member its own plant (default: all roll ``p``)."""
+    mills = mills or [p] * len(tables)
     batch = BatchSimulation(
-        [BatchMember(p, controllers, t, scenario.speed_cascade) for t in tables],
+        [BatchMember(q, controllers, t, scenario.speed_cascade) for q, t in zip(mills, tables)],
         period_s=scenario.control_period_s,
         substeps=scenario.substeps,
         record_every=record_every or scenario.record_every,
@@ -190,6 +225,8 @@ def main() -> None:
     warmup_s = time.perf_counter() - start
 
     inputs = {n: batch_inputs(scenario, p, n, args.batch_seconds) for n in BATCH_SIZES}
+    mills = perturbed_mills(p, BATCH_SIZES[-1])
+    own_inputs = own_plant_inputs(scenario, mills, args.batch_seconds)
     cases = {
         "single": lambda: time_single(scenario, p, controllers, dist),
         **{str(n): partial(time_batch, scenario, p, controllers, *inputs[n]) for n in BATCH_SIZES},
@@ -198,6 +235,7 @@ def main() -> None:
             for r in SPARSE_RECORDINGS
         },
         "kept": partial(time_batch, scenario, p, controllers, *inputs[BATCH_SIZES[-1]], keep=True),
+        "own_plants": partial(time_batch, scenario, p, controllers, *own_inputs, mills=mills),
         "peer": lambda: time_solve_ivp(scenario, p, controllers, dist, args.peer_seconds),
     }
     runs = {name: [] for name in cases}
@@ -226,6 +264,8 @@ def main() -> None:
         },
         # the same batch of 100 keeping every Block: each advance records into freshly mapped memory
         "rtf_batch_100_blocks_kept": round(batch_rtf(BATCH_SIZES[-1], kept), 1),
+        # the same batch of 100, each member on its own perturbed mill
+        "rtf_batch_100_own_plants": round(batch_rtf(BATCH_SIZES[-1], timed["own_plants"]), 1),
         "by_cpu_time": {
             "rtf_single": round(SINGLE_SECONDS / single.cpu, 1),
             "rtf_batch": {n: round(int(n) * args.batch_seconds / c.cpu, 1) for n, c in batches.items()},
@@ -263,6 +303,11 @@ def main() -> None:
     print(
         f"batch of 100 keeping every block: {kept_rtf:,.0f}x ({1e3 / kept_rtf:.3f} us per member-period; "
         "each advance's records in fresh memory)"
+    )
+    own_rtf = result["rtf_batch_100_own_plants"]
+    print(
+        f"batch of 100, each member on its own perturbed mill: {own_rtf:,.0f}x "
+        f"({1e3 / own_rtf:.3f} us per member-period)"
     )
     print(
         f"solve_ivp peer: {rtf_peer:.3f}x real time ({args.peer_seconds:g} s from t = 1 s, scaled); "

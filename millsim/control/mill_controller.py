@@ -40,7 +40,7 @@ from millsim.units import PAPER_INPUT_SI_PER_UNIT, PAPER_STATE_SI_PER_UNIT
 
 class ControllerSettings(Protocol):
     """What the controllers read every period besides their designs, SI, by looper unless said
-    (``millsim.sim.engine.Bank`` is one; its values may change between periods, events do that)."""
+    (``millsim.sim.tables.Bank`` is one; its values may change between periods, events do that)."""
 
     theta_ref: np.ndarray
     sigma_ref: np.ndarray

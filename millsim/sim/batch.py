@@ -1,11 +1,11 @@
-"""Many runs of one mill advanced together: the engine's batch mode.
+"""Many runs of one mill layout advanced together: the engine's batch mode.
 
-A ``BatchSimulation`` holds N independent members of the same mill, each with its own controllers,
-disturbances and events, and advances them all through the one compiled kernel
-(``millsim.sim.kernel.advance``), a chunk of members at a time. Every member is a ``Simulation`` whose
-state lives in the batch's arrays, so its events (``set_setpoint``, ``switch_controller``,
-``lose_angle_sensor``, ...) apply between advances exactly as they do to a run on its own, and a
-member's trajectory is the one it would have alone.
+A ``BatchSimulation`` holds N independent members with the same stands and loopers, each with its own
+plant parameters (a robustness sweep perturbs them member by member), controllers, disturbances and
+events, and advances them all through the one compiled kernel (``millsim.sim.kernel.advance``), a chunk
+of members at a time. Every member is a ``Simulation`` whose state lives in the batch's arrays, so its
+events (``set_setpoint``, ``switch_controller``, ``lose_angle_sensor``, ...) apply between advances
+exactly as they do to a run on its own, and a member's trajectory is the one it would have alone.
 """
 
 from collections.abc import Sequence
@@ -19,6 +19,7 @@ from millsim.errors import ScenarioError
 from millsim.params import MillParams
 from millsim.sim import kernel
 from millsim.sim.engine import Block, EngineArrays, Simulation, lane_records, member_block, recorded_periods
+from millsim.sim.tables import check_same_mill
 
 
 class DisturbanceSource(Protocol):
@@ -30,18 +31,25 @@ class DisturbanceSource(Protocol):
 
 @dataclass(frozen=True)
 class BatchMember:
-    """One run of a batch: the mill, its looper controllers and its disturbances; its own speed cascade and
-    computation delay (``Simulation``'s of the same names)."""
+    """One run of a batch: its mill (the plant it rolls, started at its own trim), its looper controllers and
+    its disturbances; its speed cascade, computation delay and set-up model (``Simulation``'s arguments of
+    the same names).
+
+    ``setup_params`` None: the feed-forward is the member's own trim, as if the set-up model knew the plant.
+    ``setup_params`` another mill (the nominal schedule of a sweep): the feed-forward is that mill's trim,
+    and the controllers must make up for a set-up model that does not know the true plant.
+    """
 
     params: MillParams
     controllers: list[LooperController]
     disturbances: DisturbanceSource
     cascade: bool = False
     control_delay_periods: int = 0
+    setup_params: MillParams | None = None
 
 
 class BatchSimulation:
-    """N runs of one mill under their own controllers and disturbances, advanced in lockstep.
+    """N runs of one mill layout, each with its own plant, controllers and disturbances, advanced in lockstep.
 
     A member stops, with its own ``status``, when its strip goes slack or its state diverges; the
     others go on. ``members[b]`` is member b's ``Simulation`` (its ``k``, ``status``, state and
@@ -62,18 +70,18 @@ class BatchSimulation:
                 cascade=m.cascade,
                 record_every=record_every,
                 control_delay_periods=m.control_delay_periods,
+                setup_params=m.setup_params,
             )
             for m in members
         ]
         self.tables = [m.disturbances for m in members]
         first = self.members[0]
         for i, (sim, table) in enumerate(zip(self.members, self.tables)):
-            if not np.array_equal(sim.plant, first.plant):
-                raise ScenarioError(f"members.{i}: a batch runs one mill; this member's plant differs from member 0's")
+            check_same_mill(first.params, sim.params, f"members.{i}.params")
             sampled = getattr(table, "period_s", period_s)
             if not np.isclose(sampled, period_s):
                 raise ScenarioError(f"members.{i}.disturbances: sampled every {sampled:g} s, not every {period_s:g} s")
-        self.plant, self.layout = first.plant, first.layout
+        self.layout = first.layout
         self.period_s, self.substeps, self.record_every = period_s, substeps, record_every
         self.arrays = EngineArrays(len(self.members), self.layout.n_stands)
         for b, sim in enumerate(self.members):
@@ -125,7 +133,6 @@ class BatchSimulation:
         done = np.zeros(self.n_members, dtype=np.int64)
         kernel.advance(
             *self.arrays.kernel_arrays(),
-            self.plant,
             np.ascontiguousarray(dist, dtype=float),
             self.period_s,
             self.substeps,

@@ -222,7 +222,7 @@ def _sample_states(xw, csc, bankc, width, mw, out):
 
 def control_step(x, cs, bank, period, u, u0_out, u1_out, s_out):
     """Sample every looper controller of one mill once: ``x`` (n_states), ``cs`` (m, CS_SIZE), ``bank``
-    an ``engine.Bank``; writes ``cs``, ``u`` (n_inputs) and ``u0_out``, ``u1_out``, ``s_out`` (m, 2).
+    an ``tables.Bank``; writes ``cs``, ``u`` (n_inputs) and ``u0_out``, ``u1_out``, ``s_out`` (m, 2).
 
     The kernel's controller on a chunk of this one mill.
     """

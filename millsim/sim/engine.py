@@ -14,116 +14,14 @@ import numpy as np
 
 from millsim.control.base import LooperController
 from millsim.errors import MillsimError, ScenarioError
-from millsim.params import MillParams, entry_thickness_per_stand
+from millsim.params import MillParams
 from millsim.physics.mill import layout_of
 from millsim.physics.trim import OperatingPoint, trim_mill
 from millsim.setpoint import apply_setpoint
 from millsim.sim import kernel, slots
+from millsim.sim.tables import Bank, check_same_mill, pack_bank, pack_plant
 
 STATUS_NAMES = {kernel.OK: "ok", kernel.DIVERGED: "diverged", kernel.SLACK: "slack"}
-
-
-def pack_plant(p: MillParams) -> np.ndarray:
-    """The kernel's plant table (``slots.PLANT`` rows by stand) of a mill; looper rows fill n - 1 columns."""
-    st, lp = p.stands, p.loopers
-    n, m = p.n_stands, p.n_loopers
-    g, rho, width = p.gravity_m_s2, p.strip.density_kg_m3, p.strip.width_m
-    plant = np.zeros((slots.PLANT_ROWS, n))
-    plant[slots.P_ENTRY_H] = entry_thickness_per_stand(p)
-    plant[slots.P_EXIT_H] = st.exit_thickness_m
-    plant[slots.P_ROLL_RADIUS] = st.work_roll_radius_m
-    plant[slots.P_RESISTANCE] = st.deformation_resistance_pa
-    plant[slots.P_INV_T_ASR] = 1.0 / st.asr_time_constant_s
-    plant[slots.P_WIDTH] = width
-    looper_rows = {
-        slots.P_ARM: lp.arm_length_m,
-        slots.P_LIFT0: lp.roll_radius_m - lp.pivot_depth_m,
-        slots.P_UP_DIST: lp.upstream_distance_m,
-        slots.P_DOWN_DIST: lp.downstream_distance_m,
-        slots.P_E_OVER_SPAN: p.strip.youngs_modulus_pa / lp.span_m,
-        slots.P_INV_INERTIA: 1.0 / lp.inertia_kg_m2,
-        slots.P_INV_T_ATR: 1.0 / lp.atr_time_constant_s,
-        slots.P_STRIP_WEIGHT: 0.5 * g * rho * lp.span_m * width * lp.arm_length_m,
-        slots.P_LOOPER_WEIGHT: g * lp.mass_kg * lp.cog_distance_m,
-    }
-    for row, values in looper_rows.items():
-        plant[row, :m] = values
-    plant[slots.P_BOUNDARY_TENSION, :2] = p.entry_tension_pa, p.exit_tension_pa
-    return plant
-
-
-class Bank:
-    """The looper controllers of one mill: named views of its controller table.
-
-    ``table`` is (``slots.BANK_SLOTS``, n_stands), the kernel's slots by looper (``speed_ff`` by stand,
-    ``cascade`` in column 0); every attribute below is a numpy view into it, so writing
-    ``bank.sigma_bias[j] = ...`` changes what the kernel reads. Flags (``sliding``, ``angle_lost``,
-    ``cascade``) are stored as 0.0 / 1.0, and so is ``delay_periods``, a whole number of control periods.
-    """
-
-    def __init__(self, table: np.ndarray):
-        m = table.shape[1] - 1
-        self.table = table
-
-        def matrices(slot: str, shape: tuple[int, int]) -> np.ndarray:
-            span = slots.BANK.span(slot)
-            view = table[span.start : span.stop, :m].T.reshape((m, *shape))
-            assert np.shares_memory(view, table)  # splitting an axis never copies
-            return view
-
-        def row(slot: str, columns: int = m) -> np.ndarray:
-            return table[slots.BANK.span(slot).start, :columns]
-
-        self.gain, self.g_proj = matrices("gain", (2, 7)), matrices("g_proj", (2, 7))
-        self.ga, self.gb = matrices("ga", (2, 7)), matrices("gb", (2, 2))  # from set_controller
-        self.sliding, self.rho, self.epsilon = row("sliding"), row("rho"), row("epsilon")
-        self.theta_ref, self.sigma_ref = row("theta_ref"), row("sigma_ref")
-        self.torque_ff, self.speed_ff = row("torque_ff"), row("speed_ff", m + 1)
-        self.speed_corr_limit = row("speed_corr_limit")
-        self.torque_min, self.torque_max = row("torque_min"), row("torque_max")
-        self.angle_lost, self.sigma_bias = row("angle_lost"), row("sigma_bias")
-        self.cascade = row("cascade", 1)
-        self.delay_periods = row("delay")
-
-    def set_controller(self, j: int, controller: LooperController) -> None:
-        self.gain[j], self.sliding[j], self.rho[j], self.epsilon[j] = (
-            controller.K,
-            controller.sliding,
-            controller.rho,
-            controller.epsilon,
-        )
-        self.g_proj[j] = controller.G
-        self.ga[j], self.gb[j] = controller.G @ controller.A, controller.G @ controller.B
-
-
-def check_delay_periods(periods) -> int:
-    """``periods`` as the whole number of control periods of a computation delay, or a one-line ScenarioError.
-
-    >>> check_delay_periods(2)
-    2
-    """
-    whole = isinstance(periods, (int, np.integer)) and not isinstance(periods, bool)
-    if not whole or not 0 <= periods <= slots.MAX_DELAY_PERIODS:
-        raise ScenarioError(
-            f"control_delay_periods: {periods!r} is not a whole number of periods from 0 to {slots.MAX_DELAY_PERIODS}"
-        )
-    return int(periods)
-
-
-def pack_bank(
-    p: MillParams, op: OperatingPoint, controllers: list[LooperController], cascade: bool, delay_periods: int = 0
-) -> Bank:
-    """A fresh controller table for a mill at its operating point, no faults, no limits; every looper's
-    command acts ``delay_periods`` control periods after the sample it is computed from."""
-    bank = Bank(np.zeros((slots.BANK_SLOTS, p.n_stands)))
-    for j, controller in enumerate(controllers):
-        bank.set_controller(j, controller)
-    bank.theta_ref[:], bank.sigma_ref[:] = p.loopers.theta_ref_rad, p.loopers.sigma_ref_pa
-    bank.torque_ff[:], bank.speed_ff[:] = op.torque_nm, op.roll_speed_m_s
-    bank.speed_corr_limit[:], bank.torque_min[:], bank.torque_max[:] = np.inf, -np.inf, np.inf
-    bank.cascade[0] = cascade
-    bank.delay_periods[:] = check_delay_periods(delay_periods)
-    return bank
 
 
 @dataclass
@@ -143,11 +41,12 @@ class Block:
 
 
 class EngineArrays:
-    """State, controller state and controller tables of N runs in the kernel's layout.
+    """State, controller state, controller and plant tables of N runs in the kernel's layout.
 
     Members go ``width`` to a chunk (``kernel.chunk_width``); ``member(b)`` gives numpy views of member
-    ``b``'s state (n_states), controller state (n_loopers, CS_SIZE) and controller table (BANK_SLOTS,
-    n_stands), so reading or writing them reads or writes what the kernel advances.
+    ``b``'s state (n_states), controller state (n_loopers, CS_SIZE), controller table (BANK_SLOTS,
+    n_stands) and plant table (PLANT_ROWS, n_stands), so reading or writing them reads or writes what the
+    kernel advances.
     """
 
     def __init__(self, n_members: int, n_stands: int):
@@ -158,6 +57,7 @@ class EngineArrays:
         self.x = np.zeros((n_chunks, n_states, self.width))
         self.cs = np.zeros((n_chunks, slots.CS_SIZE * slots.ROW))
         self.bank = np.zeros((n_chunks, slots.BANK_SLOTS * slots.ROW))
+        self.plant = np.zeros((n_chunks, slots.PLANT_ROWS * slots.ROW))
         self._lent: np.ndarray | None = None  # the last record buffer handed out
         self._released: np.ndarray | None = None  # ... once its consumer gave it back
         self._probe = np.empty(0)  # held like _lent, so that how the interpreter counts references cancels out
@@ -191,14 +91,16 @@ class EngineArrays:
             raise MillsimError(f"release_records: {holders} references to the last records are alive (Blocks, views)")
         self._released, self._lent = self._lent, None
 
-    def member(self, b: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def member(self, b: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         c, lane = divmod(b, self.width)
         n = self.n_stands
         cs = kernel.member_columns(self.cs[c], n - 1, self.width, lane).T
-        return self.x[c, :, lane], cs, kernel.member_columns(self.bank[c], n, self.width, lane)
+        bank, plant = (kernel.member_columns(table[c], n, self.width, lane) for table in (self.bank, self.plant))
+        return self.x[c, :, lane], cs, bank, plant
 
-    def kernel_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        return self.x, self.cs, self.bank
+    def kernel_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
+        """The arguments of ``kernel.advance`` before the disturbances: the tables and the number of stands."""
+        return self.x, self.cs, self.bank, self.plant, self.n_stands
 
 
 def _held(row: np.ndarray, count: int) -> np.ndarray:
@@ -250,6 +152,12 @@ class Simulation:
     Each controller samples the plant once a period; its command acts on the actuators from the same
     period, or ``control_delay_periods`` periods later (computation delay, 0 to ``slots.MAX_DELAY_PERIODS``).
 
+    The run starts at the trim of its plant ``p``. The feed-forward (looper torques and stand speeds about
+    which the controllers act) is that trim too, unless ``setup_params`` is given: the mill a set-up model
+    believes in (the nominal schedule, say, while ``p`` is the true, perturbed plant), whose trim then gives
+    the feed-forward, here and after every setpoint change. The controllers' integrators have to make up the
+    difference, as on a mill whose set-up model is off.
+
     ``x``, ``cs`` and ``bank`` are views of the kernel's arrays (assigning ``x`` or ``cs`` copies into
     them); a Block's records are views of its advance's buffer (``EngineArrays.records``), fresh memory each
     advance unless the consumer gives the last one back (``release_records``).
@@ -265,13 +173,15 @@ class Simulation:
         cascade: bool = False,
         record_every: int = 1,
         control_delay_periods: int = 0,
+        setup_params: MillParams | None = None,
     ):
         if len(controllers) != p.n_loopers:
             raise ScenarioError(f"controllers: {len(controllers)} given for {p.n_loopers} loopers")
-        self.params = p
+        if setup_params is not None:
+            check_same_mill(p, setup_params, "setup_params")
+        self.params, self.setup_params = p, setup_params
         self.layout = layout_of(p)
         self.op = trim_mill(p)
-        self.plant = pack_plant(p)
         self.controllers = list(controllers)
         self.period_s, self.substeps, self.record_every = period_s, substeps, record_every
         self.k = 0
@@ -279,7 +189,8 @@ class Simulation:
         self.batch = None  # the BatchSimulation whose arrays hold this run, once it joins one
         self._bind(EngineArrays(1, p.n_stands), 0)
         self._views[0][:] = self.op.x
-        self._views[2][...] = pack_bank(p, self.op, controllers, cascade, control_delay_periods).table
+        self._views[2][...] = pack_bank(p, self.feedforward(), controllers, cascade, control_delay_periods).table
+        self._views[3][...] = pack_plant(p)
 
     def _bind(self, arrays: EngineArrays, b: int) -> None:
         self._arrays, self._member = arrays, b
@@ -316,6 +227,15 @@ class Simulation:
         return self._bank
 
     @property
+    def plant(self) -> np.ndarray:
+        """The plant table (``slots.PLANT_ROWS``, n_stands) the kernel rolls this run's mill by, a view."""
+        return self._views[3]
+
+    def feedforward(self) -> OperatingPoint:
+        """The operating point the feed-forward comes from: the trim of ``setup_params``, or of the plant."""
+        return self.op if self.setup_params is None else trim_mill(self.setup_params)
+
+    @property
     def t_s(self) -> float:
         return self.k * self.period_s
 
@@ -329,7 +249,6 @@ class Simulation:
         status, done = np.zeros(1, dtype=np.int64), np.zeros(1, dtype=np.int64)
         kernel.advance(
             *self._arrays.kernel_arrays(),
-            self.plant,
             np.ascontiguousarray(dist, dtype=float).reshape(n, lay.n_disturbances, 1),
             self.period_s,
             self.substeps,
@@ -358,14 +277,17 @@ class Simulation:
         return self.params.looper_index(number)
 
     def set_setpoint(self, number: int, theta_rad: float | None = None, sigma_pa: float | None = None) -> None:
-        """New references for one looper; the feedforward torques and stand speeds follow the new trim."""
+        """New references for one looper; the feedforward torques and stand speeds follow the new trim (of the
+        set-up model's mill, if the run has one)."""
         p = apply_setpoint(self.params, number, theta_rad, sigma_pa)
-        op = trim_mill(p)
-        self.params, self.op = p, op
+        if self.setup_params is not None:
+            self.setup_params = apply_setpoint(self.setup_params, number, theta_rad, sigma_pa)
+        self.params, self.op = p, trim_mill(p)
+        ff = self.feedforward()
         self.bank.theta_ref[:] = p.loopers.theta_ref_rad
         self.bank.sigma_ref[:] = p.loopers.sigma_ref_pa
-        self.bank.torque_ff[:] = op.torque_nm
-        self.bank.speed_ff[:] = op.roll_speed_m_s
+        self.bank.torque_ff[:] = ff.torque_nm
+        self.bank.speed_ff[:] = ff.roll_speed_m_s
 
     def switch_controller(self, number: int, controller: LooperController) -> None:
         """Bumpless switch: the new controller's integrators start where its output equals the old output."""

@@ -4,7 +4,8 @@ One code path serves a single run and a batch: members go ``width`` to a chunk (
 every chunk runs through each tile of periods while its disturbances and working set are in the cache,
 and every period samples the looper controllers (``control_kernel``), records what was asked for and
 takes the RK4 substeps of the plant (``plant_kernel``). Parameters are flat float tables laid out by
-``millsim.sim.slots`` (``engine.pack_plant`` and ``engine.Bank`` fill them); scratch is allocated once per
+``millsim.sim.slots``, member by member (``tables.pack_plant`` and ``tables.Bank`` fill them), so the
+members of a batch may differ in their plants as in their controllers; scratch is allocated once per
 ``advance``. A member stops when its strip goes slack or its state stops being finite; the others go on.
 
 The engine imports this module; ``plant_rhs``, ``control_step`` and ``looper_state`` are the entries for
@@ -20,7 +21,6 @@ from millsim.sim.jit import compiled
 from millsim.sim.plant_kernel import (
     gather_period,
     plant_rhs,
-    plant_rows,
     rk4_step,
     to_public,
     to_working,
@@ -30,7 +30,6 @@ from millsim.sim.rows import at, chunk_width, member_columns, unsigned
 from millsim.sim.slots import (
     CS_U0,
     PAD,
-    PLANT_ROWS,
     ROW,
     STAGE_SCRATCH,
     T_ROWS,
@@ -143,8 +142,8 @@ def _advance_chunk(
     terms,
     hold_x,
     hold_cs,
-    plant,
     pl,
+    n,
     dist,
     k0,
     k1,
@@ -162,7 +161,6 @@ def _advance_chunk(
     """Run the members ``b0 ...`` of one chunk through periods ``k0 <= k < k1`` of ``dist``, recording
     into ``rec`` (n_rec, record_size * width); returns whether any of them still runs."""
     uw, stage_a, stage_b, acc, work, d = scratch
-    n = plant.shape[1]
     mw = (n - 1) * width
     dt = period / substeps
     first = (-k_offset) % record_every
@@ -171,7 +169,7 @@ def _advance_chunk(
         control(xw, csc, bankc, period, width, mw, uw)
         if (k_offset + k) % record_every == 0:
             _record(xw, csc, uw, n, width, rec[(k - first) // record_every])
-        update_gauge_terms(plant, d, width, terms)
+        update_gauge_terms(pl, n, d, width, terms)
         for _ in range(substeps):
             rk4_step(xw, d, uw, terms, pl, n, width, dt, stage_a, stage_b, acc, work)
         if _check_members(n, width, xw, csc, b0, k, status, done, hold_x, hold_cs) == 0:
@@ -180,12 +178,14 @@ def _advance_chunk(
 
 
 @compiled()
-def advance(x, cs, bank, plant, dist, period, substeps, k_offset, record_every, rec, status, done):
-    """Run ``dist.shape[0]`` control periods of every member from state ``x`` (in place).
+def advance(x, cs, bank, plant, n, dist, period, substeps, k_offset, record_every, rec, status, done):
+    """Run ``dist.shape[0]`` control periods of every member of a mill of ``n`` stands from state ``x`` (in
+    place).
 
     Member ``b`` is member ``b % width`` of chunk ``b // width``: ``x`` (n_chunks, n_states, width) in the
-    public layout, ``cs`` (n_chunks, CS_SIZE * ROW) and ``bank`` (n_chunks, BANK_SLOTS * ROW) in chunk rows
-    (looper j of member b at ``j * width + b``); ``dist`` (n_periods, n_disturbances, N); ``rec`` (n_chunks,
+    public layout, ``cs`` (n_chunks, CS_SIZE * ROW), ``bank`` (n_chunks, BANK_SLOTS * ROW) and ``plant``
+    (n_chunks, PLANT_ROWS * ROW) in chunk rows (looper or stand j of member b at ``j * width + b``);
+    ``dist`` (n_periods, n_disturbances, N); ``rec`` (n_chunks,
     n_rec, record_size * width) the records (``_record``) of the periods whose global index
     ``k_offset + k`` is a multiple of ``record_every``.
 
@@ -195,11 +195,8 @@ def advance(x, cs, bank, plant, dist, period, substeps, k_offset, record_every, 
     many periods it completed; its state and controller state stay as they were then. Members whose
     ``status`` is not OK on entry do not move. Returns the most periods a member ran.
     """
-    n = plant.shape[1]
     n_chunks, width = x.shape[0], x.shape[2]
     n_members = status.size
-    pl = np.empty(PLANT_ROWS * ROW)
-    plant_rows(plant, width, pl)
     n_work = X_ROWS * ROW
     xw, hold_x = np.zeros((n_chunks, n_work)), np.zeros((n_chunks, n_work))
     terms, hold_cs = np.full((n_chunks, T_ROWS * ROW), np.nan), cs.copy()
@@ -221,6 +218,7 @@ def advance(x, cs, bank, plant, dist, period, substeps, k_offset, record_every, 
         if real < width:
             _mirror_spare_members(cs[c], width, real)
             _mirror_spare_members(bank[c], width, real)
+            _mirror_spare_members(plant[c], width, real)
         to_working(x[c].reshape(x[c].size), n, width, xw[c])
         hold_x[c] = xw[c]
         for b in range(real):
@@ -236,8 +234,8 @@ def advance(x, cs, bank, plant, dist, period, substeps, k_offset, record_every, 
                     terms[c],
                     hold_x[c],
                     hold_cs[c],
-                    plant,
-                    pl,
+                    plant[c],
+                    n,
                     dist,
                     k0,
                     min(k0 + tile, dist.shape[0]),

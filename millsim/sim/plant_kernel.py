@@ -12,7 +12,9 @@ The arithmetic follows it with exact rewrites for speed:
 * divisions by constants (time constants, inertias) are multiplications.
 
 The engine's arrays keep the public state layout of ``millsim.physics.mill.Layout`` member by member;
-a chunk's state is converted to the working rows (``slots.WORKING``) on the way in and out.
+a chunk's state is converted to the working rows (``slots.WORKING``) on the way in and out. The plant
+parameters are chunk rows too (``pl``: ``slots.PLANT`` rows, stand or looper ``i`` of member ``b`` at
+``i * width + b``), so every member of a batch may roll its own mill.
 Disturbances are held over a control period (zero-order hold, like the controller output).
 """
 
@@ -21,7 +23,7 @@ import math
 import numpy as np
 
 from millsim.sim.jit import compiled
-from millsim.sim.rows import at, chunk_width, padded, unsigned
+from millsim.sim.rows import at, chunk_width, padded, row_layout, unsigned
 from millsim.sim.slots import (
     P_ARM,
     P_BOUNDARY_TENSION,
@@ -40,7 +42,6 @@ from millsim.sim.slots import (
     P_UP_DIST,
     P_WIDTH,
     PAD,
-    PLANT_ROWS,
     ROW,
     STAGE_SCRATCH,
     T_BASE,
@@ -86,41 +87,31 @@ def to_public(xw, n, width, xp):
         xp[unsigned(4 * mw + q)] = xw[at(X_SPEED, q)]
 
 
-@compiled()
-def plant_rows(plant, width, rows):
-    """Every plant parameter repeated for each member of a chunk: rows[at(row, i * width + b)]."""
-    rows[:] = 0.0
-    for row in range(PLANT_ROWS):
-        for i in range(plant.shape[1]):
-            for b in range(width):
-                rows[at(row, i * width + b)] = plant[row, i]
-
-
 # --- the plant ------------------------------------------------------------------------------------------
 
 
 @compiled()
-def gauge_terms(plant, d, width, terms):
-    """The terms of a chunk that depend only on this period's gauges and resistances (``d`` as below)."""
-    n = plant.shape[1]
+def gauge_terms(pl, n, d, width, terms):
+    """The terms of a chunk of ``n`` stands that depend only on this period's gauges and resistances (``d`` as
+    below), from its plant rows ``pl``."""
     m = n - 1
     mw, nw = m * width, n * width
     dh, dk = 3 * mw + nw, 3 * mw + 2 * nw
     for i in range(n):
         for b in range(width):
             q = i * width + b
-            h = plant[P_EXIT_H, i] + d[dh + q]
-            entry = plant[P_ENTRY_H, i] + (d[dh + q - width] if i > 0 else 0.0)
+            h = pl[at(P_EXIT_H, q)] + d[dh + q]
+            entry = pl[at(P_ENTRY_H, q)] + (d[dh + q - width] if i > 0 else 0.0)
             red = (entry - h) / entry
-            root_h_r = math.sqrt(h / plant[P_ROLL_RADIUS, i])
+            root_h_r = math.sqrt(h / pl[at(P_ROLL_RADIUS, q)])
             terms[at(T_BASE, q)] = (
                 0.5 * math.atan(math.sqrt(red / (1.0 - red))) + math.pi / 8.0 * math.log(1.0 - red) * root_h_r
             )
-            terms[at(T_TENSION_GAIN, q)] = 0.5 * root_h_r / (plant[P_RESISTANCE, i] + d[dk + q])
+            terms[at(T_TENSION_GAIN, q)] = 0.5 * root_h_r / (pl[at(P_RESISTANCE, q)] + d[dk + q])
             if i < m:
-                terms[at(T_SECTION, q)] = h * plant[P_WIDTH, i]
-                terms[at(T_WEIGHT, q)] = plant[P_STRIP_WEIGHT, i] * h + plant[P_LOOPER_WEIGHT, i]
-                terms[at(T_RATIO, q)] = (plant[P_EXIT_H, i + 1] + d[dh + q + width]) / h
+                terms[at(T_SECTION, q)] = h * pl[at(P_WIDTH, q)]
+                terms[at(T_WEIGHT, q)] = pl[at(P_STRIP_WEIGHT, q)] * h + pl[at(P_LOOPER_WEIGHT, q)]
+                terms[at(T_RATIO, q)] = (pl[at(P_EXIT_H, q + width)] + d[dh + q + width]) / h
             terms[at(T_SEEN_DH, q)] = d[dh + q]
             terms[at(T_SEEN_DK, q)] = d[dk + q]
 
@@ -139,9 +130,8 @@ def gather_period(dist, k, b0, width, dc):
 
 
 @compiled(inline=True)
-def update_gauge_terms(plant, d, width, terms):
+def update_gauge_terms(pl, n, d, width, terms):
     """Recompute the gauge terms of a chunk if this period's gauge or resistance disturbances changed."""
-    n = plant.shape[1]
     mw, nw = (n - 1) * width, n * width
     dh, dk = 3 * mw + nw, 3 * mw + 2 * nw
     changed = 0
@@ -151,7 +141,7 @@ def update_gauge_terms(plant, d, width, terms):
             terms[at(T_SEEN_DK, q)] != d[unsigned(dk + q)]
         )
     if changed:
-        gauge_terms(plant, d, width, terms)
+        gauge_terms(pl, n, d, width, terms)
 
 
 @compiled(inline=True)
@@ -282,17 +272,16 @@ def _derivative(xw, d, uw, terms, pl, n, width, out):
 def plant_rhs(x, u, d, plant, out):
     """dx/dt of the coupled mill for every column (member) of ``x`` (n_states, N), ``u`` and ``d``.
 
-    Layout as millsim.physics.mill.Layout; ``plant`` from ``engine.pack_plant``. The fast path's own
-    period terms and stage function, chunk by chunk.
+    Layout as millsim.physics.mill.Layout; ``plant`` from ``tables.pack_plant``, one for every member or
+    (``slots.PLANT_ROWS``, n, N) one each. The fast path's own period terms and stage function, chunk by chunk.
     """
     n_states, n_members = x.shape
     n = plant.shape[1]
     m = n - 1
     width = chunk_width(n, n_members)
-    pl = np.zeros(PLANT_ROWS * ROW)
-    plant_rows(plant, width, pl)
     for b0 in range(0, n_members, width):
         members = np.minimum(np.arange(b0, b0 + width), n_members - 1)
+        pl = row_layout(plant[..., members] if plant.ndim == 3 else plant, width)
         xw = working_state(x[:, members], n, width)
         uw = np.zeros(U_ROWS * ROW)
         uw[U_TORQUE * ROW : U_TORQUE * ROW + m * width] = u[:m, members].reshape(-1)
@@ -300,7 +289,7 @@ def plant_rhs(x, u, d, plant, out):
         terms = np.full(T_ROWS * ROW, np.nan)
         dc = np.zeros(d.shape[0] * width + PAD)  # the padded loops read up to PAD past the end
         dc[: d.shape[0] * width] = d[:, members].reshape(-1)
-        update_gauge_terms(plant, dc, width, terms)
+        update_gauge_terms(pl, n, dc, width, terms)
         k = np.zeros_like(xw)
         _derivative(xw, dc, uw, terms, pl, n, width, k)
         chunk_out = np.empty(n_states * width)

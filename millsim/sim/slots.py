@@ -56,7 +56,7 @@ def _rows(*names: str) -> tuple[tuple[str, int], ...]:
     return tuple((name, 1) for name in names)
 
 
-# plant[row, stand] (engine.pack_plant); looper rows use the first n - 1 columns. entry_h: undisturbed entry
+# plant[row, stand] (tables.pack_plant); looper rows use the first n - 1 columns. entry_h: undisturbed entry
 # gauge (transfer bar, then the exit gauge upstream); lift0 = R_r - H_1; strip_weight * h_j + looper_weight
 # is the gravity torque per cos(theta); boundary_tension holds [entry, exit] tension in its first two columns.
 PLANT = SlotTable(
@@ -100,7 +100,7 @@ PLANT = SlotTable(
 ) = PLANT.offsets
 PLANT_ROWS = PLANT.size
 
-# A member's controller table bank[slot, looper] (engine.Bank); speed_ff has a column per stand, cascade
+# A member's controller table bank[slot, looper] (tables.Bank); speed_ff has a column per stand, cascade
 # uses column 0. Matrices are row-major: K and G = B+ (2x7), and all the sliding surface needs of the
 # nominal model (A, B): G A (2x7) and G B (2x2). delay: the looper's computation delay in control periods
 # (0 ... MAX_DELAY_PERIODS), a whole number stored as a float like the flags.

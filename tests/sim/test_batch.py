@@ -1,15 +1,17 @@
 """The batch mode: members advanced together give the trajectories they would have alone."""
 
 import ctypes
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from millsim.errors import MillsimError, ScenarioError
-from millsim.physics.trim import trim_mill
+from millsim.physics.trim import isolated_looper, trim_mill
 from millsim.runner import build_mill, design_loopers
 from millsim.scenario import ControllerSet, load_scenario
 from millsim.schedule import load_schedule
+from millsim.setpoint import apply_setpoint
 from millsim.signals import DisturbanceTable
 from millsim.sim import kernel
 from millsim.sim.batch import BatchMember, BatchSimulation
@@ -195,11 +197,106 @@ def test_a_member_is_advanced_by_its_batch_only(plantwide):
         batch.members[0].advance(np.zeros((5, batch.layout.n_disturbances)))
 
 
-def test_members_must_share_the_mill(plantwide):
+def test_members_must_share_the_mill_layout(plantwide):
     scenario, p, designs = plantwide
-    thin = build_mill(scenario, load_schedule(SCHEDULES / "thin.yaml"))
+    segment = isolated_looper(p, 3)
     other = BatchMember(
-        thin, design_loopers(thin, scenario.controller_sets()[0]), DisturbanceTable(scenario, thin, trim_mill(thin), 1)
+        segment,
+        design_loopers(segment, scenario.controller_sets()[0]),
+        DisturbanceTable(scenario, segment, trim_mill(segment), 1),
     )
-    with pytest.raises(ScenarioError, match=r"members\.1: a batch runs one mill"):
+    with pytest.raises(
+        ScenarioError, match=r"^members\.1\.params: stands F3, F4 and loopers \(3,\), not the stands F1, "
+    ) as err:
         BatchSimulation([_members(scenario, p, designs)[0], other])
+    assert "\n" not in str(err.value)
+
+
+def _perturbed(p, rng):
+    """The mill ``p`` with its schedule parameters off, as a robustness sweep draws them: deformation
+    resistance per stand, Young's modulus, looper inertia, ATR and ASR time constants, strip width."""
+    n, m = p.n_stands, p.n_loopers
+    off = lambda size, spread: 1.0 + spread * rng.uniform(-1.0, 1.0, size)
+    q = p.with_stands(
+        deformation_resistance_pa=p.stands.deformation_resistance_pa * off(n, 0.2),
+        asr_time_constant_s=p.stands.asr_time_constant_s * off(n, 0.5),
+    ).with_loopers(
+        inertia_kg_m2=p.loopers.inertia_kg_m2 * off(m, 0.15),
+        atr_time_constant_s=p.loopers.atr_time_constant_s * off(m, 0.5),
+    )
+    strip = replace(
+        q.strip, youngs_modulus_pa=q.strip.youngs_modulus_pa * off(1, 0.3)[0], width_m=q.strip.width_m * off(1, 0.1)[0]
+    )
+    return replace(q, strip=strip)
+
+
+def _sweep_members(scenario, p, designs, n_members):
+    """Members on perturbed plants, all under the controllers designed at the nominal ``p``; every third
+    one with the nominal set-up model's feed-forward, some with computation delay, some with the cascade."""
+    rng = np.random.default_rng(21)
+    members = []
+    for b in range(n_members):
+        q = _perturbed(p, rng)
+        members.append(
+            BatchMember(
+                q,
+                designs["ismc-hinf" if b % 2 else "hinf"],
+                DisturbanceTable(scenario, q, trim_mill(q), b + 1),
+                cascade=b % 4 == 1,
+                control_delay_periods=b % 3,
+                setup_params=p if b % 3 == 0 else None,
+            )
+        )
+    return members
+
+
+def _alone_as(member: BatchMember) -> Simulation:
+    return Simulation(
+        member.params,
+        member.controllers,
+        cascade=member.cascade,
+        control_delay_periods=member.control_delay_periods,
+        setup_params=member.setup_params,
+    )
+
+
+def test_members_with_their_own_plants_match_their_runs_alone(plantwide):
+    scenario, p, designs = plantwide
+    members = _sweep_members(scenario, p, designs, 13)  # two chunks, the second part-filled
+    batch = BatchSimulation(members)
+    first = batch.advance(1200)
+    batch.members[4].set_setpoint(p.looper_numbers[1], sigma_pa=batch.members[4].bank.sigma_ref[1] + 0.5 * MPA)
+    second = batch.advance(300)
+    for b, member in enumerate(members):
+        sim = _alone_as(member)
+        for got, (k0, k1) in ((first[b], (0, 1200)), (second[b], (1200, 1500))):
+            if b == 4 and k0 == 1200:
+                sim.set_setpoint(p.looper_numbers[1], sigma_pa=sim.bank.sigma_ref[1] + 0.5 * MPA)
+            want = sim.advance(member.disturbances.block(k0, k1))
+            for name in FIELDS:
+                np.testing.assert_array_equal(getattr(got, name), getattr(want, name), err_msg=f"member {b}: {name}")
+        assert sim.status == kernel.OK
+    # the plants differ, and so do the runs: the comparison is not of one mill thirteen times
+    assert len({blk.x[0, -1] for blk in first}) == len(members)  # the trimmed F7 speeds
+    assert np.ptp([blk.x[-1, 12] for blk in second]) > 0.01 * MPA
+
+
+def test_a_set_up_model_that_does_not_know_the_plant_gives_its_own_feedforward(plantwide):
+    _, p, designs = plantwide
+    true = _perturbed(p, np.random.default_rng(3))
+    told = Simulation(true, designs["hinf"], setup_params=p)
+    knows = Simulation(true, designs["hinf"])
+    assert np.array_equal(told.x, trim_mill(true).x) and np.array_equal(knows.x, told.x)  # both start at the trim
+    np.testing.assert_array_equal(told.bank.torque_ff, trim_mill(p).torque_nm)
+    np.testing.assert_array_equal(knows.bank.torque_ff, trim_mill(true).torque_nm)
+    assert np.max(np.abs(told.bank.torque_ff - knows.bank.torque_ff)) > 1.0  # N*m: the two differ
+    told.set_setpoint(p.looper_numbers[2], theta_rad=told.bank.theta_ref[2] + 0.02)
+    moved = trim_mill(apply_setpoint(p, p.looper_numbers[2], theta_rad=told.bank.theta_ref[2]))
+    np.testing.assert_array_equal(told.bank.speed_ff, moved.roll_speed_m_s)  # the set-up model re-trims itself
+    assert np.array_equal(Simulation(true, designs["hinf"], setup_params=true).bank.table, knows.bank.table)
+
+
+def test_a_set_up_model_of_another_mill_is_refused(plantwide):
+    _, p, designs = plantwide
+    with pytest.raises(ScenarioError, match=r"^setup_params: stands F2, F3 and loopers \(2,\), not the stands F1"):
+        Simulation(p, designs["hinf"], setup_params=isolated_looper(p, 2))

@@ -10,8 +10,9 @@ from millsim.scenario import load_scenario
 from millsim.schedule import load_schedule
 from millsim.signals import DisturbanceTable
 from millsim.sim import kernel
-from millsim.sim.engine import Simulation, pack_plant
+from millsim.sim.engine import Simulation
 from millsim.sim.reference import integrate_reference
+from millsim.sim.tables import pack_plant
 from millsim.units import DEG, MPA
 from tests.conftest import SCENARIOS, SCHEDULES
 

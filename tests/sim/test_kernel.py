@@ -11,7 +11,8 @@ from millsim.runner import design_loopers
 from millsim.scenario import ControllerSet
 from millsim.schedule import load_schedule, to_params
 from millsim.sim import kernel, slots
-from millsim.sim.engine import Simulation, pack_plant
+from millsim.sim.engine import Simulation
+from millsim.sim.tables import pack_plant
 from millsim.units import DEG
 from tests.conftest import SCHEDULES
 

@@ -9,7 +9,7 @@ import pytest
 
 from millsim.physics.mill import Layout
 from millsim.sim import jit, kernel, slots
-from millsim.sim.engine import Bank
+from millsim.sim.tables import Bank
 
 ROOT = Path(__file__).resolve().parents[2]
 
