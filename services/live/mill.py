@@ -64,6 +64,7 @@ class LiveMill:
         self.lag = LagStats(config.lag_window)
         self.overruns = 0
         self.faults = 0
+        self.records_given_back = self.records_kept = 0  # blocks whose records the engine may write again, or not
         self.last_error: str | None = None
         self._pending_coil: dict | None = None
         self._pending_controllers: dict[int, str] = {}
@@ -308,6 +309,7 @@ class LiveMill:
         self._run_commands()
         if self._sim is not sim:
             return  # a new coil: it is paced from its own start
+        self._give_records_back(sim)
         block = sim.advance(self._zeros)
         lag = time.perf_counter() - due
         self.lag.add(lag)
@@ -319,6 +321,17 @@ class LiveMill:
             self._outbox.offer_block(self._coil, block, sim.params, tuple(c.name for c in sim.controllers))
         if sim.status != kernel.OK:
             self._restart_after_fault(sim)
+
+    def _give_records_back(self, sim: Simulation) -> None:
+        """Let the engine record the next block into the last block's memory if the telemetry thread is done
+        with it; while the outbox's queue or the telemetry thread still holds that Block, the engine refuses
+        (it counts the references) and the next block is recorded into fresh memory."""
+        try:
+            sim.release_records()
+        except MillsimError:
+            self.records_kept += 1
+        else:
+            self.records_given_back += 1
 
     def _run_commands(self, wait_s: float = 0.0) -> None:
         try:

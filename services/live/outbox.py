@@ -103,17 +103,19 @@ class Outbox:
             }
 
     def _loop(self) -> None:
-        while True:
-            item = self._queue.get()
-            if item is _STOP:
-                return
-            try:
-                if isinstance(item, _BlockItem):
-                    self._send_block(item)
-                else:
-                    self._send_event(item)
-            except Exception:  # noqa: BLE001 - the thread must outlive one bad sample
-                _log.exception("live telemetry failed for one item")
+        while (item := self._queue.get()) is not _STOP:
+            self._send(item)
+            # let go of the Block before waiting for the next: until then the engine cannot write its records again
+            del item
+
+    def _send(self, item: _BlockItem | _EventItem) -> None:
+        try:
+            if isinstance(item, _BlockItem):
+                self._send_block(item)
+            else:
+                self._send_event(item)
+        except Exception:  # noqa: BLE001 - the thread must outlive one bad sample
+            _log.exception("live telemetry failed for one item")
 
     def _send_block(self, item: _BlockItem) -> None:
         coil, config = item.coil, self.config

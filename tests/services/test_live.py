@@ -395,3 +395,80 @@ def test_the_live_mill_delays_its_commands_by_the_configured_periods(zenoh_endpo
     commanded = 0.01 * np.diff([command[t] for t in times])
     np.testing.assert_allclose(moved[1:], commanded[:-1], rtol=0, atol=1e-9)  # one period later
     assert np.max(np.abs(moved - commanded)) > 1e-6  # and not in the same period
+
+
+class _UnevenBus:
+    """The real bus, its publishing held up for 2 ms every 130 messages (about every tenth block of 1 ms), so
+    that the telemetry thread still formats a block when the pacing thread advances the next ones."""
+
+    def __init__(self, bus):
+        self.bus, self.published = bus, 0
+
+    def publish(self, key, payload):
+        self.published += 1
+        if self.published % 130 == 0:
+            time.sleep(0.002)
+        return self.bus.publish(key, payload)
+
+    def publish_event(self, t, kind, detail, **fields):
+        return self.bus.publish_event(t, kind, detail, **fields)
+
+    def stats(self):
+        return self.bus.stats()
+
+
+def test_records_given_back_to_the_engine_never_corrupt_a_sample(zenoh_endpoint, wait_for):
+    """The pacing thread gives each block's records back before advancing, once the telemetry thread has let
+    go of them; every sample published (1 kHz, blocks of 1 ms, a setpoint step to make every period differ)
+    equals the same run replayed offline, and both reuse and refusal happened."""
+    import numpy as np
+
+    from millsim.sim.engine import Simulation
+    from millsim.units import DEG, KNM, MPA
+    from tests.services.conftest import Collector
+
+    stored = ScheduleStore(None).add_file(SCHEDULES_DIR / "paper-table2.yaml")
+    design = design_coil(CoilPlan(stored.schedule, stored.id, stored.document, "ismc-hinf"))
+    bus = ZenohBus.open("reused", listen=[zenoh_endpoint], queue_size=100_000)
+    designer = cf.ThreadPoolExecutor(1)
+    config = LiveConfig(mill="reused", record_every=1, block_periods=1)
+    mill = LiveMill(config, _UnevenBus(bus), designer)
+    session = zenoh.open(build_config("peer", listen=[], connect=[zenoh_endpoint]))
+    collector = Collector()
+    key = keys.looper_telemetry(4, "reused")
+    subscriber = session.declare_subscriber(key, collector)
+    try:
+        mill.start()
+        mill.install_coil(design)
+        wait_for(lambda: mill.state()["rolling"], what="the mill to roll")
+        step_t = mill.request_setpoint(4, sigma_mpa=9.0).result(timeout=10).t_s
+        wait_for(lambda: len(collector.of(key)) > 2000 + step_t * 1000, timeout_s=30, what="2 s of samples")
+    finally:
+        mill.close()
+        subscriber.undeclare()
+        session.close()
+        bus.close()
+        designer.shutdown()
+    assert mill.records_given_back > 0 and mill.records_kept > 0  # both paths were taken
+    samples = {round(p["t"] * 1000): p for _, p in collector.of(key)}
+    last, k_step = max(samples), round(step_t * 1000)
+    replay = Simulation(design.params, list(design.controllers), record_every=1)
+    zeros = np.zeros((1, replay.layout.n_disturbances))
+    blocks = [replay.advance(zeros) for _ in range(k_step)]
+    replay.set_setpoint(4, sigma_pa=9.0 * MPA)
+    blocks += [replay.advance(zeros) for _ in range(last + 1 - k_step)]
+    lay, j = replay.layout, 3
+    ks = sorted(samples)
+    assert len(ks) > 1500 and ks[-1] - k_step > 1000
+    for field, want in (
+        ("theta_deg", lambda b: b.x[0, lay.theta][j] / DEG),
+        ("sigma_mpa", lambda b: b.x[0, lay.sigma][j] / MPA),
+        ("torque_knm", lambda b: b.x[0, lay.torque][j] / KNM),
+        ("u0", lambda b: b.u0[0, j].tolist()),
+        ("s", lambda b: b.s[0, j].tolist()),
+    ):
+        np.testing.assert_allclose(
+            [samples[k][field] for k in ks], [want(blocks[k]) for k in ks], rtol=1e-12, atol=1e-15, err_msg=field
+        )
+    sigma = [samples[k]["sigma_mpa"] for k in ks if k > k_step]
+    assert np.min(np.abs(np.diff(sigma[:300]))) > 0.0  # every period differs: a sample from another one would show
