@@ -1,8 +1,12 @@
 """How the live mill paces, samples and archives."""
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from millsim.control.base import LooperController
+from millsim.params import MillParams
+from millsim.sim.engine import Simulation
 from services.bus import keys
 
 LAG_WINDOW = 12_000  # blocks in the lag percentiles: the last minute at 5 ms blocks
@@ -28,6 +32,16 @@ class LiveConfig:
     @property
     def telemetry_rate_hz(self) -> float:
         return 1.0 / (self.period_s * self.record_every)
+
+    def simulation(self, params: MillParams, controllers: Sequence[LooperController]) -> Simulation:
+        """A coil's Simulation at its trim, sampled, recorded and delayed as configured here."""
+        return Simulation(
+            params,
+            list(controllers),
+            period_s=self.period_s,
+            record_every=self.record_every,
+            control_delay_periods=self.control_delay_periods,
+        )
 
     @property
     def periods_per_block(self) -> int:

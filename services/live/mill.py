@@ -124,11 +124,9 @@ class LiveMill:
 
     def install_coil(self, design: CoilDesign) -> None:
         """Queue a designed coil; the pacing thread swaps it in between two blocks."""
-        sim = self._simulation(design.params, design.controllers)
+        sim = self.config.simulation(design.params, design.controllers)
         if not self._kernel_warm:  # the first advance loads (or compiles) the kernel: not on the real-time loop
-            Simulation(design.params, list(design.controllers), period_s=self.config.period_s).advance(
-                np.zeros((1, sim.layout.n_disturbances))
-            )
+            self.config.simulation(design.params, design.controllers).advance(np.zeros((1, sim.layout.n_disturbances)))
             self._kernel_warm = True
         self._commands.put(lambda: self._swap_coil(sim, design))
 
@@ -323,15 +321,13 @@ class LiveMill:
             self._restart_after_fault(sim)
 
     def _give_records_back(self, sim: Simulation) -> None:
-        """Let the engine record the next block into the last block's memory if the telemetry thread is done
-        with it; while the outbox's queue or the telemetry thread still holds that Block, the engine refuses
-        (it counts the references) and the next block is recorded into fresh memory."""
+        """The last block's records go back to the engine unless the outbox or the telemetry thread still holds
+        that Block (the engine counts the references and refuses): then the next block takes fresh memory."""
         try:
             sim.release_records()
+            self.records_given_back += 1
         except MillsimError:
             self.records_kept += 1
-        else:
-            self.records_given_back += 1
 
     def _run_commands(self, wait_s: float = 0.0) -> None:
         try:
@@ -357,17 +353,7 @@ class LiveMill:
         self.last_error = detail
         self._event("fault", detail, status=status)
         design = replace(self._coil.design, params=sim.params, controllers=tuple(sim.controllers))
-        self._swap_coil(self._simulation(sim.params, sim.controllers), design)
-
-    def _simulation(self, params, controllers) -> Simulation:
-        """A coil's Simulation at its trim, sampled, recorded and delayed as the live mill is configured."""
-        return Simulation(
-            params,
-            list(controllers),
-            period_s=self.config.period_s,
-            record_every=self.config.record_every,
-            control_delay_periods=self.config.control_delay_periods,
-        )
+        self._swap_coil(self.config.simulation(sim.params, sim.controllers), design)
 
     def _take_snapshot(self) -> None:
         sim = self._sim
