@@ -19,6 +19,8 @@ Measures, in one run of this script:
 * ``rtf_batch_100_own_plants``: the batch of 100 again, each member rolling its own perturbed mill (as a
   robustness sweep does: deformation resistance +-20 % per stand, Young's modulus +-30 %, looper inertia
   +-15 %, ATR and ASR time constants +-50 %, seeded), under the controllers designed at the nominal one;
+* ``rtf_batch_100_delay_1``: the batch of 100 again with one period of computation delay (each command
+  waits in a queue of the controller state);
 * ``speedup_vs_solve_ivp``: ``rtf_single`` over the real-time factor of
   ``millsim.sim.reference.integrate_reference`` (DOP853, rtol 1e-10, on ``millsim.physics.mill.rhs``,
   the numpy reference of the engine's controllers), timed over ``--peer-seconds`` of the disturbed run
@@ -163,15 +165,27 @@ def own_plant_inputs(scenario, mills, seconds: float) -> tuple[list, list[np.nda
 
 
 def time_batch(
-    scenario, p, controllers, tables, blocks, record_every: int | None = None, keep: bool = False, mills=None
+    scenario,
+    p,
+    controllers,
+    tables,
+    blocks,
+    record_every: int | None = None,
+    keep: bool = False,
+    mills=None,
+    delay_periods: int = 0,
 ) -> Clocks:
     """Times of ``BatchSimulation.advance_with`` through ``blocks``; ``record_every`` overrides the scenario's.
     The returned Blocks are dropped at once and their buffer given back, as by a consumer that reduces each
     advance before the next (so the engine writes the same record buffer again), or with ``keep`` all kept
-    to the end; ``mills`` gives each member its own plant (default: all roll ``p``)."""
+    to the end; ``mills`` gives each member its own plant (default: all roll ``p``); ``delay_periods`` the
+    computation delay."""
     mills = mills or [p] * len(tables)
     batch = BatchSimulation(
-        [BatchMember(q, controllers, t, scenario.speed_cascade) for q, t in zip(mills, tables)],
+        [
+            BatchMember(q, controllers, t, scenario.speed_cascade, control_delay_periods=delay_periods)
+            for q, t in zip(mills, tables)
+        ],
         period_s=scenario.control_period_s,
         substeps=scenario.substeps,
         record_every=record_every or scenario.record_every,
@@ -236,6 +250,7 @@ def main() -> None:
         },
         "kept": partial(time_batch, scenario, p, controllers, *inputs[BATCH_SIZES[-1]], keep=True),
         "own_plants": partial(time_batch, scenario, p, controllers, *own_inputs, mills=mills),
+        "delay_1": partial(time_batch, scenario, p, controllers, *inputs[BATCH_SIZES[-1]], delay_periods=1),
         "peer": lambda: time_solve_ivp(scenario, p, controllers, dist, args.peer_seconds),
     }
     runs = {name: [] for name in cases}
@@ -266,6 +281,8 @@ def main() -> None:
         "rtf_batch_100_blocks_kept": round(batch_rtf(BATCH_SIZES[-1], kept), 1),
         # the same batch of 100, each member on its own perturbed mill
         "rtf_batch_100_own_plants": round(batch_rtf(BATCH_SIZES[-1], timed["own_plants"]), 1),
+        # the same batch of 100 with one period of computation delay
+        "rtf_batch_100_delay_1": round(batch_rtf(BATCH_SIZES[-1], timed["delay_1"]), 1),
         "by_cpu_time": {
             "rtf_single": round(SINGLE_SECONDS / single.cpu, 1),
             "rtf_batch": {n: round(int(n) * args.batch_seconds / c.cpu, 1) for n, c in batches.items()},
@@ -304,7 +321,8 @@ def main() -> None:
         f"batch of 100 keeping every block: {kept_rtf:,.0f}x ({1e3 / kept_rtf:.3f} us per member-period; "
         "each advance's records in fresh memory)"
     )
-    own_rtf = result["rtf_batch_100_own_plants"]
+    own_rtf, delayed_rtf = result["rtf_batch_100_own_plants"], result["rtf_batch_100_delay_1"]
+    print(f"batch of 100 with one period of delay: {delayed_rtf:,.0f}x ({1e3 / delayed_rtf:.3f} us per member-period)")
     print(
         f"batch of 100, each member on its own perturbed mill: {own_rtf:,.0f}x "
         f"({1e3 / own_rtf:.3f} us per member-period)"
