@@ -214,6 +214,9 @@ def _add_serve_arguments(p: argparse.ArgumentParser) -> None:
         help="serve the live telemetry to Foxglove (WebSocket, no authentication) on HOST:PORT; off by default",
     )
     p.add_argument("--reports-dir", help="where GET /reports/latest looks for regression reports (default reports)")
+    p.add_argument(
+        "--control-delay-periods", type=int, help="computation delay of the looper controllers, in control periods"
+    )
 
 
 def main(argv=None) -> None:

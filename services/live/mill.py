@@ -64,6 +64,7 @@ class LiveMill:
         self.lag = LagStats(config.lag_window)
         self.overruns = 0
         self.faults = 0
+        self.records_given_back = self.records_kept = 0  # blocks whose records the engine may write again, or not
         self.last_error: str | None = None
         self._pending_coil: dict | None = None
         self._pending_controllers: dict[int, str] = {}
@@ -123,16 +124,9 @@ class LiveMill:
 
     def install_coil(self, design: CoilDesign) -> None:
         """Queue a designed coil; the pacing thread swaps it in between two blocks."""
-        sim = Simulation(
-            design.params,
-            list(design.controllers),
-            period_s=self.config.period_s,
-            record_every=self.config.record_every,
-        )
+        sim = self.config.simulation(design.params, design.controllers)
         if not self._kernel_warm:  # the first advance loads (or compiles) the kernel: not on the real-time loop
-            Simulation(design.params, list(design.controllers), period_s=self.config.period_s).advance(
-                np.zeros((1, sim.layout.n_disturbances))
-            )
+            self.config.simulation(design.params, design.controllers).advance(np.zeros((1, sim.layout.n_disturbances)))
             self._kernel_warm = True
         self._commands.put(lambda: self._swap_coil(sim, design))
 
@@ -313,6 +307,7 @@ class LiveMill:
         self._run_commands()
         if self._sim is not sim:
             return  # a new coil: it is paced from its own start
+        self._give_records_back(sim)
         block = sim.advance(self._zeros)
         lag = time.perf_counter() - due
         self.lag.add(lag)
@@ -324,6 +319,15 @@ class LiveMill:
             self._outbox.offer_block(self._coil, block, sim.params, tuple(c.name for c in sim.controllers))
         if sim.status != kernel.OK:
             self._restart_after_fault(sim)
+
+    def _give_records_back(self, sim: Simulation) -> None:
+        """The last block's records go back to the engine unless the outbox or the telemetry thread still holds
+        that Block (the engine counts the references and refuses): then the next block takes fresh memory."""
+        try:
+            sim.release_records()
+            self.records_given_back += 1
+        except MillsimError:
+            self.records_kept += 1
 
     def _run_commands(self, wait_s: float = 0.0) -> None:
         try:
@@ -349,10 +353,7 @@ class LiveMill:
         self.last_error = detail
         self._event("fault", detail, status=status)
         design = replace(self._coil.design, params=sim.params, controllers=tuple(sim.controllers))
-        fresh = Simulation(
-            sim.params, list(sim.controllers), period_s=self.config.period_s, record_every=self.config.record_every
-        )
-        self._swap_coil(fresh, design)
+        self._swap_coil(self.config.simulation(sim.params, sim.controllers), design)
 
     def _take_snapshot(self) -> None:
         sim = self._sim
@@ -386,6 +387,7 @@ class LiveMill:
             "rolling": snap is not None and self._pacer.is_alive(),
             "telemetry_rate_hz": self.config.telemetry_rate_hz,
             "block_s": self.config.periods_per_block * self.config.period_s,
+            "control_delay_periods": self.config.control_delay_periods,
             "lag_ms": self.lag.summary_ms(),
             "overruns": self.overruns,
             "faults": self.faults,
