@@ -52,7 +52,7 @@ def test_the_live_settings_refuse_it_in_one_line(value):
 def test_a_scenarios_delay_reaches_its_run():
     scenario = load_scenario(SCENARIOS / "matched-bias.yaml").model_copy(update={"duration_s": 2.0})
     schedule = load_schedule(SCHEDULES / scenario.schedule)
-    controller_set = scenario.controller_sets()[-1]
+    controller_set = next(c for c in scenario.controller_sets() if c.label == "ismc-hinf")
     runs = {
         d: run_scenario(scenario.model_copy(update={"control_delay_periods": d}), schedule, controller_set)
         for d in (0, 2)
