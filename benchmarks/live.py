@@ -14,7 +14,8 @@ configured rate.
 process (as ``millsim serve`` does), and in another process nine browsers' sockets that read every frame and
 one that connects and never reads. The run alternates phases of ``--phase-s`` with no console client and
 with the ten, ``--rounds`` times, and reports the mill's lag p99 with the clients as a ratio to the p99
-without them, over the same minutes (``--record`` writes ``docs/measurements/live-console.json``).
+without them, over the same minutes (``--record`` writes ``docs/measurements/live-console.json``, and
+``docs/measurements/live.json`` without clients).
 """
 
 import argparse
@@ -433,19 +434,20 @@ def main(argv=None) -> None:
     parser.add_argument(
         "--rounds", type=int, default=3, help="phases without and with the clients, with --console-clients"
     )
-    parser.add_argument("--record", action="store_true", help="write docs/measurements/live-console.json")
+    parser.add_argument(
+        "--record", action="store_true", help="write docs/measurements/live.json (live-console.json with clients)"
+    )
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)
     if args.console_clients == 1:
         parser.error("--console-clients: at least 2 (one stalled, the others reading)")
     report = run(args)
     if args.record:
-        if report["console"] is None:
-            parser.error("--record: only the --console-clients mode records its figures")
         from services.docs.measurements import write_measurement
 
+        name = "live" if report["console"] is None else "live-console"
         figures = {k: v for k, v in report.items() if k not in ("lag_spikes",)}
-        print(write_measurement(REPO, "live-console", figures), file=sys.stderr)
+        print(write_measurement(REPO, name, figures), file=sys.stderr)
     if args.json:
         print(json.dumps(report))
         return

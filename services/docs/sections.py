@@ -189,6 +189,43 @@ def console_bench_section(root: Path) -> Section:
     return Section("bench:live-console", render)
 
 
+def live_bench_section(root: Path) -> Section:
+    """``benchmarks/live.py --record``: the live mill's lag, drops and loss beside a bare pacer in the same run."""
+
+    def render() -> str:
+        doc = read_measurement(root, "live")
+        f = doc["figures"]
+        lag, bare = f["lag_ms"], f["bare_pacer_lag_ms"]
+        steal = "—" if f["steal_fraction"] is None else f"{100 * f['steal_fraction']:.0f} %"
+        loss = f["subscriber_loss_fraction"]
+        rows = [
+            [
+                f"live mill, {f['loopers']} loopers + stands at {f['telemetry_rate_hz']:g} Hz, {f['seconds']:.0f} s",
+                f"{lag['p50']:.2f} / {lag['p99']:.2f} / {lag['max']:.1f}",
+                f"{f['blocks_over_10ms']} of {f['blocks']}",
+                f"{f['dropped']} of {f['published'] + f['dropped']}",
+                "—" if loss is None else f"{100 * loss:.3f} %",
+            ],
+            [
+                "bare pacer (sleeps to the same deadlines)",
+                f"{bare['p50']:.2f} / {bare['p99']:.2f} / {bare['max']:.1f}",
+                f"{bare['blocks_over_10ms']}",
+                "—",
+                "—",
+            ],
+        ]
+        headers = ["process", "lag p50 / p99 / max (ms)", "blocks over 10 ms", "samples dropped", "subscriber loss"]
+        load = f["load_average_1min"]
+        return (
+            table(headers, rows)
+            + f"\n\nHypervisor steal {steal} of the CPUs' time; load average {load['start']:.1f} at the start, "
+            + f"{load['end']:.1f} at the end.\n\n"
+            + provenance(doc)
+        )
+
+    return Section("bench:live", render)
+
+
 def readme_sections(root: Path) -> list[Section]:
     """Every generated region of the README, in the order they appear."""
     schedules = root / "schedules"
