@@ -9,7 +9,15 @@ from dataclasses import replace
 
 import numpy as np
 
-from millsim.control.base import ControllerOptions, LooperController, check_controller_name, design_controller
+from millsim.control.base import (
+    ControllerOptions,
+    LooperController,
+    check_controller_name,
+    design_controller,
+    is_plant_wide,
+)
+from millsim.control.coupled import coupled_model
+from millsim.control.plantwide import criterion_of, plant_controllers
 from millsim.errors import MillsimError, ScenarioError
 from millsim.kpi import mean_kpis, run_kpis
 from millsim.params import MillParams
@@ -40,18 +48,37 @@ def scenario_options(scenario: Scenario, options: ControllerOptions = DEFAULT_OP
 
 
 def design_looper(
-    p: MillParams, number: int, name: str, options: ControllerOptions = DEFAULT_OPTIONS
+    p: MillParams, number: int, name: str, options: ControllerOptions = DEFAULT_OPTIONS, cascade: bool = False
 ) -> LooperController:
-    """Controller ``name`` for looper ``number``, synthesised at that looper's own trimmed operating point."""
+    """Controller ``name`` for looper ``number``: synthesised at that looper's own trimmed operating point, or
+    for a plant-wide name, that looper's block of the design of every looper on the coupled mill (with the
+    speed cascade in its model when ``cascade``)."""
+    if is_plant_wide(check_controller_name(name)):
+        j = p.looper_index(number)
+        return plant_controllers(coupled_model(p, trim_mill(p), cascade), [name] * p.n_loopers, options)[j]
     segment = isolated_looper(p, number)
     op = trim_mill(segment)
     return design_controller(name, looper_model(segment, op.x, op.u), options)
 
 
 def design_loopers(
-    p: MillParams, controller_set: ControllerSet, options: ControllerOptions = DEFAULT_OPTIONS
+    p: MillParams, controller_set: ControllerSet, options: ControllerOptions = DEFAULT_OPTIONS, cascade: bool = False
 ) -> list[LooperController]:
-    return [design_looper(p, n, check_controller_name(controller_set.for_looper(n)), options) for n in p.looper_numbers]
+    """One controller per looper: the plant-wide names of the set designed together on the coupled mill (one
+    criterion per mill), every other name on its looper's isolated segment."""
+    names = check_controller_names([controller_set.for_looper(n) for n in p.looper_numbers])
+    plant = {}
+    if any(is_plant_wide(name) for name in names):
+        plant = plant_controllers(coupled_model(p, trim_mill(p), cascade), names, options)
+    return [plant[j] if j in plant else design_looper(p, n, names[j], options) for j, n in enumerate(p.looper_numbers)]
+
+
+def check_controller_names(names: list[str]) -> list[str]:
+    """``names`` (one per looper of a mill), refusing an unknown name and plant-wide designs of two criteria."""
+    for name in names:
+        check_controller_name(name)
+    criterion_of(names)
+    return names
 
 
 def check_events(scenario: Scenario, p: MillParams, coil_schedules: Mapping[str, Schedule] | None = None) -> None:
@@ -139,7 +166,7 @@ def _start_coil(
     """A Simulation of mill ``p`` at its trim whose clock starts at period ``k0``, and its disturbances."""
     sim = Simulation(
         p,
-        design_loopers(p, controller_set, options),
+        design_loopers(p, controller_set, options, scenario.speed_cascade),
         period_s=scenario.control_period_s,
         substeps=scenario.substeps,
         cascade=scenario.speed_cascade,
@@ -160,7 +187,8 @@ def _apply_event(sim: Simulation, ev, options) -> dict:
     if ev.kind == "setpoint":
         sim.set_setpoint(ev.looper, _opt(ev.theta_deg, DEG), _opt(ev.sigma_mpa, MPA))
     elif ev.kind == "controller":
-        sim.switch_controller(ev.looper, design_looper(sim.params, ev.looper, ev.controller, options))
+        cascade = bool(sim.bank.cascade[0])  # the loop as it is now: the cascade may have been switched by an event
+        sim.switch_controller(ev.looper, design_looper(sim.params, ev.looper, ev.controller, options, cascade))
     elif ev.kind == "angle-sensor-loss":
         sim.lose_angle_sensor(ev.looper)
     elif ev.kind == "tension-meter-bias":

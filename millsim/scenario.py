@@ -181,6 +181,7 @@ class DesignOptions(_Model):
     h2_input_weight: NonNegative | None = None
     gamma_max_factor: Annotated[float, Field(gt=1)] | None = None
     pole_band_per_s: tuple[float, float] | None = None
+    plant_gamma_max_factor: Annotated[float, Field(gt=1)] | None = None
 
     @field_validator("pole_band_per_s")
     @classmethod

@@ -4,13 +4,16 @@ from pathlib import Path
 
 import numpy as np
 
-from millsim.control.base import design_controller
-from millsim.errors import ScheduleError
+from millsim.control.base import PLANT_PREFIX, design_controller, is_plant_wide
+from millsim.control.coupled import coupled_model
+from millsim.control.delay import sampled_plant_loop
+from millsim.control.plantwide import coupled_gamma, criterion_of, design_plant
+from millsim.errors import ScheduleError, SynthesisError
 from millsim.params import entry_thickness_per_stand
 from millsim.physics.linearize import looper_model, mill_model
 from millsim.physics.trim import isolated_looper, printed_operating_point, trim_mill
-from millsim.runner import compare_controllers
-from millsim.scenario import load_coil_schedules, load_scenario, resolve_schedule_path
+from millsim.runner import compare_controllers, design_looper, design_loopers
+from millsim.scenario import ControllerSet, load_coil_schedules, load_scenario, resolve_schedule_path
 from millsim.schedule import Schedule, load_schedule, to_params
 from millsim.units import DEG, KNM, MM, MPA
 
@@ -54,6 +57,42 @@ def synthesis_report(schedule_path, looper: int, at: str = "auto", controller: s
         "K": c.K.tolist(),
         "poles": [[float(z.real), float(z.imag)] for z in poles],
         "units": {"K": "rows (T_u_ref kN*m, V_R_ref cm/s) per state in the paper's units"},
+    }
+
+
+def plant_synthesis_report(schedule_path, controller: str, speed_cascade: bool = False, period_s: float = 1e-3) -> dict:
+    """A plant-wide design of every looper on the coupled mill at its trim (``synth`` without ``--looper``), and
+    the same coupled norm and delay check for the isolated designs of its family put together."""
+    if not is_plant_wide(controller):
+        raise SynthesisError(f"controller: '{controller}' designs one looper; give --looper, or a plant- name")
+    p = to_params(load_schedule(schedule_path))
+    coupled = coupled_model(p, trim_mill(p), speed_cascade)
+    controllers = design_loopers(p, ControllerSet(label=controller, default=controller), cascade=speed_cascade)
+    synthesis = design_plant(coupled, str(criterion_of([controller])))
+    isolated = [design_looper(p, n, controller.removeprefix(PLANT_PREFIX)) for n in p.looper_numbers]
+    m = coupled.model
+    poles = np.linalg.eigvals(m.A + m.B @ synthesis.K)
+    poles = poles[np.lexsort((poles.imag, poles.real))]
+    return {
+        "controller": controller,
+        "operating_point": "trim",
+        "speed_cascade": speed_cascade,
+        "gamma": synthesis.gamma,
+        "gamma_opt": synthesis.gamma_opt,
+        "gamma_isolated_designs": coupled_gamma(coupled, coupled.gain([c.K for c in isolated])),
+        "spectral_radius_delay_1": sampled_plant_loop(coupled, controllers, period_s, 1).spectral_radius,
+        "spectral_radius_delay_1_isolated_designs": sampled_plant_loop(coupled, isolated, period_s, 1).spectral_radius,
+        "synthesis_s": synthesis.synthesis_s,
+        "max_abs_K": float(np.max(np.abs(synthesis.K))),
+        **synthesis.details,
+        "loopers": {str(n): {"K": c.K.tolist()} for n, c in zip(p.looper_numbers, controllers)},
+        "poles": [[float(z.real), float(z.imag)] for z in poles],
+        "units": {
+            "K": "per looper, rows (T_u_ref kN*m, V_R_ref cm/s) by its states [q, theta, omega, p, sigma, T_u, V_R] "
+            "in the paper's units",
+            "poles": "1/s",
+            "synthesis_s": "s",
+        },
     }
 
 

@@ -32,14 +32,27 @@ def cmd_linearize(args) -> None:
 
 
 def cmd_synth(args) -> None:
-    from services.analysis import synthesis_report
+    from services.analysis import plant_synthesis_report, synthesis_report
 
-    report = synthesis_report(schedule_file(args.schedule), args.looper, args.at, args.controller)
+    if args.looper is None:
+        if args.at == "printed":
+            raise MillsimError("--at printed: a plant-wide design is made at the trim of the whole mill")
+        report = plant_synthesis_report(schedule_file(args.schedule), args.controller, args.speed_cascade)
+        gains = {f"looper {n}": entry["K"] for n, entry in report["loopers"].items()}
+    else:
+        if args.speed_cascade:
+            raise MillsimError("--speed-cascade: only a plant-wide design (no --looper) has the cascade in its model")
+        report = synthesis_report(schedule_file(args.schedule), args.looper, args.at, args.controller)
+        gains = {f"looper {args.looper}": report["K"]}
     if args.json:
         _print_json(report)
-    else:
-        print(f"gamma_opt = {report['gamma_opt']:.5f}, gamma = {report['gamma']:.5f}")
-        for row in report["K"]:
+        return
+    print(f"gamma_opt = {report['gamma_opt']:.5f}, gamma = {report['gamma']:.5f}")
+    if "gamma_isolated_designs" in report:
+        print(f"gamma of the isolated designs on the coupled mill = {report['gamma_isolated_designs']:.5f}")
+    for label, K in gains.items():
+        print(label)
+        for row in K:
             print("  ".join(f"{v:8.4f}" for v in row))
 
 
@@ -111,11 +124,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_linearize)
 
-    p = sub.add_parser("synth", help="H-infinity state feedback for one looper (Lemma 1)")
+    p = sub.add_parser("synth", help="a looper's controller, or without --looper a plant-wide design of all")
     p.add_argument("schedule")
-    p.add_argument("--looper", type=int, required=True)
+    p.add_argument("--looper", type=int, help="one looper's design; omit for a plant-wide (plant-NAME) design")
     p.add_argument("--at", choices=("auto", "printed", "trim"), default="auto")
     p.add_argument("--controller", default="hinf")
+    p.add_argument("--speed-cascade", action="store_true", help="plant-wide: the design model has the cascade")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_synth)
 

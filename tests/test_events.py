@@ -6,7 +6,7 @@ import sys
 
 import numpy as np
 
-from millsim.control import base
+from millsim.control import cache
 from millsim.kpi import run_kpis
 from millsim.runner import run_scenario
 from millsim.scenario import parse_scenario
@@ -78,7 +78,7 @@ def test_designs_are_cached_by_content(paper_params):
 
     first = design_looper(paper_params, 2, "hinf")
     assert design_looper(paper_params, 2, "hinf") is first
-    base._MEMORY.clear()
+    cache._MEMORY.clear()
     again = design_looper(paper_params, 2, "hinf")
     assert again is not first and np.array_equal(again.K, first.K)  # from the disk cache
 

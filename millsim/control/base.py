@@ -8,21 +8,20 @@ the paper's because K, rho and epsilon were designed in them (paper-notes).
 
 A controller name maps to its designer in ``DESIGNERS`` (like ``solve_ivp``'s methods): a function of
 the 7-state looper model and the options that returns a ``LooperController``; a new family is one entry
-there. Designs are pure functions of the linear model, the options and the code, so they are cached by
-content hash, in memory and on disk (``MILLSIM_CACHE_DIR``, default ``~/.cache/millsim``).
+there. A ``plant-`` name (``PLANT_WIDE``) is the same family designed for all loopers together on the
+coupled mill (``millsim.control.plantwide``); it has no designer of one looper's model. Designs are pure
+functions of the linear model, the options and the code, so they are cached by content hash
+(``millsim.control.cache``).
 """
 
-import hashlib
 import json
-import os
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field, replace
-from importlib import metadata
-from pathlib import Path
 from types import MappingProxyType
 
 import numpy as np
 
+from millsim.control.cache import cached, content_key
 from millsim.control.pid import PID_SCHEMES, tune_pid
 from millsim.errors import SynthesisError
 from millsim.physics.linearize import LinearModel
@@ -47,6 +46,13 @@ class ControllerOptions:
     tuned. The -300 1/s edge keeps the paper looper's sampled loop stable with up to three periods of
     delay; poles near -900 1/s are unstable with one. A p weight of 30 (the corner of the sigma objective
     at 30 rad/s, above the paper's 7-20 rad/s disturbances) did best of 10, 20, 30, 50, 100 at that bound.
+
+    ``plant_gamma_max_factor`` is the plant-wide mixed design's bound (:mod:`millsim.control.plantwide`), a
+    multiple of the coupled mill's gamma*, the coupled effort floor at DC: 2.0-2.8 times one looper's without
+    the speed cascade (the first stands must carry the mass-flow disturbances of every gap downstream),
+    1.6-2.2 with it. Measured by ``benchmarks/plant_design.py --scan`` on the four shipped schedules: at 1.8
+    the plant-wide design's coupled norm is 73-90 % of the six isolated mixed designs' on the same coupled
+    mill, at 2.0 97-100 % without the cascade, at 2.4 113-118 % (above them) without it.
     """
 
     C: tuple = tuple(map(tuple, PAPER_C))
@@ -61,6 +67,7 @@ class ControllerOptions:
     h2_input_weight: float = 0.01
     gamma_max_factor: float = 2.4
     pole_band_per_s: tuple = (-300.0, -0.5)
+    plant_gamma_max_factor: float = 1.8
 
 
 @dataclass(frozen=True)
@@ -137,8 +144,7 @@ def _h2hinf(model: LinearModel, options: ControllerOptions) -> LooperController:
     """Mixed H2/H-infinity state feedback with a pole band (``millsim.control.h2hinf``)."""
     from millsim.control.h2hinf import performance_output, synthesize_h2hinf  # cvxpy, as in _hinf
 
-    index = {s: model.states.index(s) for s in ("q", "theta", "p", "sigma")}
-    weights = {index[s]: getattr(options, f"h2_weight_{s}") for s in index}
+    weights = performance_weights(options, model.states)
     E, F = performance_output(len(model.states), len(model.inputs), weights, options.h2_input_weight)
     result = synthesize_h2hinf(
         model.A,
@@ -166,6 +172,11 @@ def _h2hinf(model: LinearModel, options: ControllerOptions) -> LooperController:
     )
 
 
+def performance_weights(options: ControllerOptions, states: Sequence[str]) -> dict[int, float]:
+    """The mixed design's weights on ``q, theta, p, sigma`` (``h2_weight_*``) by their index in ``states``."""
+    return {states.index(s): getattr(options, f"h2_weight_{s}") for s in ("q", "theta", "p", "sigma")}
+
+
 def _with_sliding(nominal: Designer) -> Designer:
     """``nominal``'s design with the integral sliding-mode term of eqs (25)-(26) added (``u = u0 + u1``)."""
 
@@ -184,11 +195,19 @@ DESIGNERS: Mapping[str, Designer] = MappingProxyType(
         "ismc-h2hinf": _with_sliding(_h2hinf),
     }
 )
-CONTROLLERS = tuple(DESIGNERS)
+# plant-wide designs (millsim.control.plantwide): "plant-NAME" designs every looper's block of family NAME
+# together on the coupled mill; the looper designers above each see one looper's isolated model
+PLANT_PREFIX = "plant-"
+PLANT_WIDE = tuple(PLANT_PREFIX + family for family in ("hinf", "ismc-hinf", "h2hinf", "ismc-h2hinf"))
+CONTROLLERS = (*DESIGNERS, *PLANT_WIDE)
+
+
+def is_plant_wide(name: str) -> bool:
+    return name in PLANT_WIDE
 
 
 def check_controller_name(name: str) -> str:
-    if name not in DESIGNERS:
+    if name not in CONTROLLERS:
         raise SynthesisError(f"controller: unknown name '{name}'; expected one of {', '.join(CONTROLLERS)}")
     return name
 
@@ -198,60 +217,33 @@ def design_controller(
 ) -> LooperController:
     """Design controller ``name`` for the 7-state looper model (cached by content hash)."""
     check_controller_name(name)
-    key = _cache_key(name, model, options)
-    cached = _MEMORY.get(key) or _load_disk(key)
-    if cached is None:
-        cached = replace(DESIGNERS[name](model, options), name=name)
-        _store_disk(key, cached)
-    _MEMORY[key] = cached
-    return cached
+    if name in PLANT_WIDE:
+        raise SynthesisError(
+            f"controller: '{name}' is a plant-wide design of every looper together, not of one looper's model "
+            "(millsim.runner.design_loopers designs it for a mill)"
+        )
+    text = f"{name}|{json.dumps(asdict(options), sort_keys=True)}"
+    key = content_key(text, (model.A, model.B, model.D))
+    return cached("controller", key, lambda: replace(DESIGNERS[name](model, options), name=name), to_doc, from_doc)
 
 
-# what a design is computed with besides the model and the options
-_DESIGN_PACKAGES = ("numpy", "scipy", "cvxpy", "clarabel")
+def to_doc(c: LooperController) -> dict:
+    """A controller as JSON (the design cache, plant-wide designs)."""
+    return {
+        "name": c.name,
+        "K": c.K.tolist(),
+        "sliding": c.sliding,
+        "rho": c.rho,
+        "epsilon": c.epsilon,
+        "A": c.A.tolist(),
+        "B": c.B.tolist(),
+        "gamma": c.gamma,
+        "gamma_opt": c.gamma_opt,
+        "details": c.details,
+    }
 
 
-def _design_code_hash() -> str:
-    """Hash of the code designs are made with: every module of this package (a designer may use any of them)
-    and the versions of the numerical packages, so the cache never serves a design the current code would not
-    produce."""
-    h = hashlib.sha256()
-    for module in sorted(Path(__file__).resolve().parent.glob("*.py")):
-        h.update(module.name.encode() + b"\0" + module.read_bytes())
-    for package in _DESIGN_PACKAGES:
-        h.update(f"{package}={_version(package)};".encode())
-    return h.hexdigest()
-
-
-def _version(package: str) -> str:
-    try:
-        return metadata.version(package)
-    except metadata.PackageNotFoundError:
-        return "absent"
-
-
-_CODE_HASH = _design_code_hash()
-_MEMORY: dict[str, LooperController] = {}
-
-
-def _cache_key(name: str, model: LinearModel, options: ControllerOptions) -> str:
-    h = hashlib.sha256()
-    h.update(f"{_CODE_HASH}|{name}|{json.dumps(asdict(options), sort_keys=True)}".encode())
-    for arr in (model.A, model.B, model.D):
-        h.update(np.ascontiguousarray(np.round(arr, 12)).tobytes())
-    return h.hexdigest()
-
-
-def _cache_dir() -> Path:
-    return Path(os.environ.get("MILLSIM_CACHE_DIR", Path.home() / ".cache" / "millsim"))
-
-
-def _load_disk(key: str) -> LooperController | None:
-    path = _cache_dir() / f"controller-{key}.json"
-    try:
-        doc = json.loads(path.read_text())
-    except (OSError, ValueError):
-        return None
+def from_doc(doc: dict) -> LooperController:
     return LooperController(
         doc["name"],
         np.array(doc["K"]),
@@ -264,26 +256,3 @@ def _load_disk(key: str) -> LooperController | None:
         doc["gamma_opt"],
         doc["details"],
     )
-
-
-def _store_disk(key: str, c: LooperController) -> None:
-    doc = {
-        "name": c.name,
-        "K": c.K.tolist(),
-        "sliding": c.sliding,
-        "rho": c.rho,
-        "epsilon": c.epsilon,
-        "A": c.A.tolist(),
-        "B": c.B.tolist(),
-        "gamma": c.gamma,
-        "gamma_opt": c.gamma_opt,
-        "details": c.details,
-    }
-    directory = _cache_dir()
-    try:
-        directory.mkdir(parents=True, exist_ok=True)
-        tmp = directory / f".controller-{key}.{os.getpid()}.tmp"
-        tmp.write_text(json.dumps(doc))
-        tmp.replace(directory / f"controller-{key}.json")
-    except OSError:
-        pass  # the cache is an optimisation: a read-only home must not stop a design

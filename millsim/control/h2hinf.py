@@ -26,15 +26,18 @@ import cvxpy as cp
 import numpy as np
 
 from millsim.control.hinf import (
-    _LMI_MARGIN,
-    _lemma1_constraints,
-    _lmi_variables,
-    _minimise_rho,
-    _solve,
-    _validated_plant,
+    LMI_MARGIN,
+    checked_band,
     closed_loop,
+    lemma1_constraints,
+    minimise_rho,
+    pole_band_constraints,
+    require_poles_in_band,
+    solve_problem,
+    validated_plant,
 )
 from millsim.control.norms import h2_norm, hinf_norm
+from millsim.control.structure import BlockStructure
 from millsim.errors import SynthesisError
 
 # Slack allowed between an LMI certificate and the measured norm, and between the pole band and the
@@ -116,7 +119,9 @@ def performance_output(n_states, n_inputs, state_weights, input_weight):
     return E, F
 
 
-def synthesize_h2hinf(A, B, D, C, H, E, F, *, gamma_max_factor=3.0, pole_band_per_s=(-300.0, -0.5), solver="CLARABEL"):
+def synthesize_h2hinf(
+    A, B, D, C, H, E, F, *, gamma_max_factor=3.0, pole_band_per_s=(-300.0, -0.5), solver="CLARABEL", structure=None
+):
     """Minimum-H2 state feedback under an H-infinity bound and a pole band, one common ``X``.
 
     Parameters
@@ -131,6 +136,9 @@ def synthesize_h2hinf(A, B, D, C, H, E, F, *, gamma_max_factor=3.0, pole_band_pe
         ``(re_min, re_max)``, ``re_min < re_max < 0``: the band of real parts allowed, in 1/s.
     solver : str
         cvxpy solver name.
+    structure : millsim.control.structure.BlockStructure, optional
+        The block pattern ``K`` must have (a decentralised feedback); every state and input by default.
+        ``gamma*`` is then the infimum of Lemma 1 over feedbacks of that pattern.
 
     Returns
     -------
@@ -143,14 +151,15 @@ def synthesize_h2hinf(A, B, D, C, H, E, F, *, gamma_max_factor=3.0, pole_band_pe
         On bad options, infeasible LMIs, a solver failure, or a measured closed loop that breaks
         what the LMIs certify (norms above their bounds, a pole outside the band).
     """
-    re_min, re_max = _checked_band(pole_band_per_s)
+    re_min, re_max = checked_band(pole_band_per_s)
     if not gamma_max_factor > 1.0:
         raise SynthesisError(f"gamma_max_factor = {gamma_max_factor}, must be > 1 (gamma* itself needs unbounded K)")
-    plant = _validated_plant(A, B, D, C, H)
+    plant = validated_plant(A, B, D, C, H)
     E, F = _validated_output(plant, E, F)
-    gamma_opt = float(np.sqrt(_minimise_rho(plant, solver)))
+    structure = structure or BlockStructure.full(*plant[1].shape)
+    gamma_opt = float(np.sqrt(minimise_rho(plant, solver, structure)))
     gamma_max = gamma_max_factor * gamma_opt
-    K, h2_bound, status = _minimise_h2(plant, E, F, gamma_max, (re_min, re_max), solver)
+    K, h2_bound, status = _minimise_h2(plant, E, F, gamma_max, (re_min, re_max), solver, structure)
     loop = closed_loop(*plant, K)
     poles = np.linalg.eigvals(loop.A)
     gamma = hinf_norm(loop.A, loop.B, loop.C)  # raises SynthesisError if A + B K is not Hurwitz
@@ -179,13 +188,6 @@ def h2_inputs(B, D):
     return np.hstack([D, B])
 
 
-def _checked_band(band):
-    re_min, re_max = (float(v) for v in band)
-    if not re_min < re_max < 0.0:
-        raise SynthesisError(f"pole_band_per_s = ({re_min:g}, {re_max:g}), must satisfy re_min < re_max < 0")
-    return re_min, re_max
-
-
 def _validated_output(plant, E, F):
     """``(E, F)`` as float arrays fitting the plant, or a one-line SynthesisError."""
     n, m = plant[1].shape
@@ -195,10 +197,10 @@ def _validated_output(plant, E, F):
     return E, F
 
 
-def _minimise_h2(plant, E, F, gamma_max, band, solver):
+def _minimise_h2(plant, E, F, gamma_max, band, solver, structure):
     """``K = W X^-1`` minimising ``trace Z`` under the H2, Lemma 1 and pole-band LMIs on one ``X``."""
     A, B = plant[0], plant[1]
-    X, W, _ = _lmi_variables(plant)
+    X, W = structure.variables()
     n, p2 = A.shape[0], E.shape[0]
     Z = cp.Variable((p2, p2), symmetric=True)
     M = A @ X + B @ W
@@ -208,30 +210,22 @@ def _minimise_h2(plant, E, F, gamma_max, band, solver):
     output = cp.bmat([[Z, E @ X + F @ W], [(E @ X + F @ W).T, X]])  # Z > (E X + F W) X^-1 (.)'
     re_min, re_max = band
     constraints = [
-        (gramian + gramian.T) / 2 << -_LMI_MARGIN * np.eye(n + q),
-        (output + output.T) / 2 >> _LMI_MARGIN * np.eye(p2 + n),
-        (M + M.T) / 2 - re_max * X << -_LMI_MARGIN * np.eye(n),  # Re s < re_max
-        (M + M.T) / 2 - re_min * X >> _LMI_MARGIN * np.eye(n),  # Re s > re_min
-        *_lemma1_constraints(plant, X, W, gamma_max**2),
+        (gramian + gramian.T) / 2 << -LMI_MARGIN * np.eye(n + q),
+        (output + output.T) / 2 >> LMI_MARGIN * np.eye(p2 + n),
+        *pole_band_constraints(plant, X, W, band),
+        *lemma1_constraints(plant, X, W, gamma_max**2),
     ]
     problem = cp.Problem(cp.Minimize(cp.trace(Z)), constraints)
     stage = f"mixed H2/H-infinity with gamma_max = {gamma_max:.4g}, poles in [{re_min:g}, {re_max:g}] 1/s"
-    status = _solve(problem, solver, stage)
-    K = np.linalg.solve(X.value, W.value.T).T  # W X^-1 with X symmetric
-    return K, float(np.sqrt(np.trace(Z.value))), status
+    status = solve_problem(problem, solver, stage)
+    return structure.gain(X.value, W.value), float(np.sqrt(np.trace(Z.value))), status
 
 
 def _require_certified(gamma, gamma_max, h2, h2_bound, poles, band):
     """Raise if the measured closed loop breaks a certificate of the LMIs."""
     slack = 1.0 + _CERTIFICATE_RTOL
-    re_min, re_max = band
     if gamma > gamma_max * slack:
         raise SynthesisError(f"closed-loop norm {gamma:.6g} exceeds the bound gamma_max = {gamma_max:.6g}")
     if h2 > h2_bound * slack:
         raise SynthesisError(f"closed-loop H2 norm {h2:.6g} exceeds the LMI certificate {h2_bound:.6g}")
-    real = poles.real
-    if np.min(real) < re_min * slack or np.max(real) > re_max / slack:
-        raise SynthesisError(
-            f"closed-loop poles span [{np.min(real):.6g}, {np.max(real):.6g}] 1/s, "
-            f"outside the band [{re_min:g}, {re_max:g}]"
-        )
+    require_poles_in_band(poles, band)

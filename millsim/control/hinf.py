@@ -17,10 +17,11 @@ import cvxpy as cp
 import numpy as np
 
 from millsim.control.norms import hinf_norm
+from millsim.control.structure import BlockStructure
 from millsim.errors import SynthesisError
 
 # Margin that turns the strict inequalities of Lemma 1 into the non-strict ones a solver accepts.
-_LMI_MARGIN = 1e-7
+LMI_MARGIN = 1e-7
 # Slack allowed between the certified bound sqrt(rho) and the measured norm before the solver's
 # answer is distrusted (interior-point solutions violate constraints by about the solver tolerance).
 _CERTIFICATE_RTOL = 1e-3
@@ -46,6 +47,8 @@ class HinfResult:
         Solver status of the gain-bounding solve (``"optimal"`` or ``"optimal_inaccurate"``).
     message : str
         One line summarising the result.
+    pole_band_per_s : tuple of float or None
+        The band of real parts imposed on the poles, if any (then ``gamma_opt`` is the infimum inside it).
     """
 
     K: np.ndarray
@@ -54,6 +57,7 @@ class HinfResult:
     poles: np.ndarray
     status: str
     message: str
+    pole_band_per_s: tuple[float, float] | None = None
 
 
 @dataclass(frozen=True)
@@ -100,14 +104,14 @@ def closed_loop(A, B, D, C, H, K):
     >>> round(hinf_norm(loop.A, loop.B, loop.C), 6)  # sqrt(5) / |j w + 2|, largest at w = 0
     1.118034
     """
-    A, B, D, C, H = _validated_plant(A, B, D, C, H)
+    A, B, D, C, H = validated_plant(A, B, D, C, H)
     K = np.asarray(K, dtype=float)
     if K.shape != (B.shape[1], A.shape[0]):
         raise SynthesisError(f"K has shape {K.shape}, expected {(B.shape[1], A.shape[0])}")
     return ClosedLoop(A=A + B @ K, B=D, C=C + H @ K)
 
 
-def synthesize_hinf(A, B, D, C, H, *, gamma_tolerance=0.001, solver="CLARABEL"):
+def synthesize_hinf(A, B, D, C, H, *, gamma_tolerance=0.001, solver="CLARABEL", structure=None, pole_band_per_s=None):
     """H-infinity state feedback of Lemma 1 with bounded gains.
 
     Parameters
@@ -119,6 +123,10 @@ def synthesize_hinf(A, B, D, C, H, *, gamma_tolerance=0.001, solver="CLARABEL"):
         and spends that slack on keeping ``|K|`` small.
     solver : str
         cvxpy solver name for both semidefinite programs.
+    structure : millsim.control.structure.BlockStructure, optional
+        The block pattern ``K`` must have (a decentralised feedback); every state and input by default.
+    pole_band_per_s : tuple of float, optional
+        ``(re_min, re_max)``: keep the real parts of the closed-loop poles in this band (both solves).
 
     Returns
     -------
@@ -133,20 +141,26 @@ def synthesize_hinf(A, B, D, C, H, *, gamma_tolerance=0.001, solver="CLARABEL"):
     """
     if not gamma_tolerance > 0.0:
         raise SynthesisError(f"gamma_tolerance = {gamma_tolerance}, must be > 0")
-    plant = _validated_plant(A, B, D, C, H)
-    rho_opt = _minimise_rho(plant, solver)
+    plant = validated_plant(A, B, D, C, H)
+    structure = structure or BlockStructure.full(*plant[1].shape)
+    band = None if pole_band_per_s is None else checked_band(pole_band_per_s)
+    rho_opt = minimise_rho(plant, solver, structure, band)
     rho_cap = (1.0 + gamma_tolerance) ** 2 * rho_opt
-    K, status = _minimise_gain_bound(plant, rho_cap, solver)
+    K, status = _minimise_gain_bound(plant, rho_cap, solver, structure, band)
     loop = closed_loop(*plant, K)
     poles = np.linalg.eigvals(loop.A)
     gamma = hinf_norm(loop.A, loop.B, loop.C)  # raises SynthesisError if A + B K is not Hurwitz
     _require_certificate_holds(gamma, rho_cap)
+    if band is not None:
+        require_poles_in_band(poles, band)
     gamma_opt = float(np.sqrt(rho_opt))
     message = (
         f"gamma = {gamma:.6g} (gamma_opt = {gamma_opt:.6g}), max|K| = {np.max(np.abs(K)):.4g}, "
         f"fastest pole {np.min(poles.real):.4g}"
     )
-    return HinfResult(K=K, gamma_opt=gamma_opt, gamma=gamma, poles=poles, status=status, message=message)
+    return HinfResult(
+        K=K, gamma_opt=gamma_opt, gamma=gamma, poles=poles, status=status, message=message, pole_band_per_s=band
+    )
 
 
 def _require_certificate_holds(gamma, rho_cap):
@@ -157,7 +171,7 @@ def _require_certificate_holds(gamma, rho_cap):
         )
 
 
-def _validated_plant(A, B, D, C, H):
+def validated_plant(A, B, D, C, H):
     """Return the plant of eqs (18)-(19) as float arrays, refusing inconsistent shapes."""
     A, B, D, C, H = (np.atleast_2d(np.asarray(M, dtype=float)) for M in (A, B, D, C, H))
     n, m, p = A.shape[0], B.shape[1], C.shape[0]
@@ -168,7 +182,7 @@ def _validated_plant(A, B, D, C, H):
     return A, B, D, C, H
 
 
-def _lemma1_constraints(plant, X, W, rho):
+def lemma1_constraints(plant, X, W, rho):
     """Constraints (i) and (ii) of Lemma 1, with a margin standing in for strictness."""
     A, B, D, C, H = plant
     n, q, p = A.shape[0], D.shape[1], C.shape[0]
@@ -183,16 +197,47 @@ def _lemma1_constraints(plant, X, W, rho):
     )
     lmi = (lmi + lmi.T) / 2  # symmetric by construction; said explicitly so cvxpy sees it too
     size = n + q + p
-    return [lmi << -_LMI_MARGIN * np.eye(size), X >> _LMI_MARGIN * np.eye(n)]
+    return [lmi << -LMI_MARGIN * np.eye(size), X >> LMI_MARGIN * np.eye(n)]
 
 
-def _lmi_variables(plant):
-    """Decision variables ``(X, W, rho)`` of Lemma 1."""
-    n, m = plant[1].shape
-    return cp.Variable((n, n), symmetric=True), cp.Variable((m, n)), cp.Variable()
+def checked_band(band):
+    """``(re_min, re_max)`` as floats, or a one-line SynthesisError unless ``re_min < re_max < 0``."""
+    re_min, re_max = (float(v) for v in band)
+    if not re_min < re_max < 0.0:
+        raise SynthesisError(f"pole_band_per_s = ({re_min:g}, {re_max:g}), must satisfy re_min < re_max < 0")
+    return re_min, re_max
 
 
-def _solve(problem, solver, stage):
+def pole_band_constraints(plant, X, W, band):
+    """Every pole of ``A + B K`` with its real part in ``[re_min, re_max]``: two LMI regions of the
+    Chilali-Gahinet kind, the half-planes ``Re s < re_max`` and ``Re s > re_min``, on the same ``X``."""
+    A, B = plant[0], plant[1]
+    n = A.shape[0]
+    M = A @ X + B @ W
+    re_min, re_max = band
+    return [
+        (M + M.T) / 2 - re_max * X << -LMI_MARGIN * np.eye(n),
+        (M + M.T) / 2 - re_min * X >> LMI_MARGIN * np.eye(n),
+    ]
+
+
+def require_poles_in_band(poles, band):
+    """Raise if a measured pole lies outside the band the LMIs certify (beyond the solver's tolerance)."""
+    slack = 1.0 + _CERTIFICATE_RTOL
+    re_min, re_max = band
+    real = np.asarray(poles).real
+    if np.min(real) < re_min * slack or np.max(real) > re_max / slack:
+        raise SynthesisError(
+            f"closed-loop poles span [{np.min(real):.6g}, {np.max(real):.6g}] 1/s, "
+            f"outside the band [{re_min:g}, {re_max:g}]"
+        )
+
+
+def _band(plant, X, W, band):
+    return [] if band is None else pole_band_constraints(plant, X, W, band)
+
+
+def solve_problem(problem, solver, stage):
     """Solve and return the status, or raise a one-line SynthesisError."""
     try:
         problem.solve(solver=solver)
@@ -204,21 +249,24 @@ def _solve(problem, solver, stage):
     return problem.status
 
 
-def _minimise_rho(plant, solver):
-    """``rho*`` of Lemma 1: the square of the optimal index gamma* of eq (20)."""
-    X, W, rho = _lmi_variables(plant)
-    problem = cp.Problem(cp.Minimize(rho), _lemma1_constraints(plant, X, W, rho))
-    _solve(problem, solver, "Lemma 1 min rho")
+def minimise_rho(plant, solver, structure=None, band=None):
+    """``rho*`` of Lemma 1: the square of the optimal index gamma* of eq (20), for feedbacks of ``structure``
+    (every state and input by default) with their poles in ``band`` (anywhere by default)."""
+    X, W = (structure or BlockStructure.full(*plant[1].shape)).variables()
+    rho = cp.Variable()
+    problem = cp.Problem(cp.Minimize(rho), lemma1_constraints(plant, X, W, rho) + _band(plant, X, W, band))
+    solve_problem(problem, solver, "Lemma 1 min rho")
     return float(rho.value)
 
 
-def _minimise_gain_bound(plant, rho_cap, solver):
+def _minimise_gain_bound(plant, rho_cap, solver, structure, band):
     """Feedback ``K = W X^-1`` of Lemma 1 with ``rho <= rho_cap`` and the smallest bound on |K|.
 
     ``X >= I / kappa_x`` and ``W^T W <= kappa_w I`` (both Schur complements, so linear in the
     variables) give ``||K||_2 <= kappa_x sqrt(kappa_w)``; their sum is minimised as a convex proxy.
     """
-    X, W, rho = _lmi_variables(plant)
+    X, W = structure.variables()
+    rho = cp.Variable()
     n, m = plant[1].shape
     kappa_x, kappa_w = cp.Variable(), cp.Variable()
     bounds = [
@@ -226,8 +274,7 @@ def _minimise_gain_bound(plant, rho_cap, solver):
         cp.bmat([[kappa_x * np.eye(n), np.eye(n)], [np.eye(n), X]]) >> 0,
         cp.bmat([[kappa_w * np.eye(n), W.T], [W, np.eye(m)]]) >> 0,
     ]
-    constraints = _lemma1_constraints(plant, X, W, rho) + bounds
+    constraints = lemma1_constraints(plant, X, W, rho) + _band(plant, X, W, band) + bounds
     problem = cp.Problem(cp.Minimize(kappa_x + kappa_w), constraints)
-    status = _solve(problem, solver, "Lemma 1 gain bound")
-    K = np.linalg.solve(X.value, W.value.T).T  # W X^-1 with X symmetric
-    return K, status
+    status = solve_problem(problem, solver, "Lemma 1 gain bound")
+    return structure.gain(X.value, W.value), status

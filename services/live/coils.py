@@ -9,10 +9,11 @@ import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from millsim.control.base import LooperController, check_controller_name
+from millsim.control.base import LooperController
 from millsim.errors import MillsimError
 from millsim.params import MillParams
-from millsim.runner import design_looper
+from millsim.runner import check_controller_names, design_loopers
+from millsim.scenario import ControllerSet
 from millsim.schedule import Schedule, to_params
 from services.procs import ignore_interrupts, spawn_pool
 from services.telemetry import TelemetryKeys
@@ -32,6 +33,9 @@ class CoilPlan:
 
     def controller_for(self, number: int) -> str:
         return self.loopers.get(number, self.controller)
+
+    def controller_set(self) -> ControllerSet:
+        return ControllerSet(label=self.controller, default=self.controller, loopers=self.loopers)
 
 
 @dataclass(frozen=True)
@@ -56,18 +60,17 @@ class Coil:
 
 def check_plan(plan: CoilPlan) -> None:
     """Refuse, before any synthesis, controller names or looper numbers the plan's mill cannot take."""
-    check_controller_name(plan.controller)
     p = to_params(plan.schedule)  # 0.2 ms, and it cannot fail: the stored schedule passed the same trim
-    for number, name in plan.loopers.items():
+    for number in plan.loopers:
         p.looper_index(number, "loopers")
-        check_controller_name(name)
+    check_controller_names([plan.controller_for(n) for n in p.looper_numbers])
 
 
 def design_coil(plan: CoilPlan) -> CoilDesign:
-    """Trim the schedule and synthesise every looper's controller (runs in the design process)."""
+    """Trim the schedule and synthesise every looper's controller, the plant-wide ones together (runs in the
+    design process)."""
     p = to_params(plan.schedule)
-    controllers = tuple(design_looper(p, n, plan.controller_for(n)) for n in p.looper_numbers)
-    return CoilDesign(plan, p, controllers)
+    return CoilDesign(plan, p, tuple(design_loopers(p, plan.controller_set())))
 
 
 def _warm_up() -> None:

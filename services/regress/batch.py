@@ -10,7 +10,9 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from millsim.control.base import is_plant_wide
 from millsim.control.pid import PID_SCHEMES
+from millsim.control.plantwide import criterion_of
 from millsim.schedule import schedule_hash, to_params
 from services.regress.results import CaseResult, DesignOutcome
 from services.regress.suite import Case
@@ -38,15 +40,17 @@ class BatchRun:
 
 
 def design_tasks(case: Case) -> dict[tuple, DesignTask]:
-    """The designs a case's run starts with, keyed by what makes them distinct (as the design cache does)."""
+    """The designs a case's run starts with, keyed by what makes them distinct (as the design cache does): one
+    per looper, and one for all the loopers of a plant-wide design (its criterion, with or without the cascade)."""
     scenario = case.scenario
     tasks = {}
     for schedule in (case.schedule, *case.coil_schedules.values()):
         numbers = [scenario.looper] if scenario.looper is not None else to_params(schedule).looper_numbers
         for n in numbers:
             name = case.controller_set.for_looper(n)
-            key = (schedule_hash(schedule), scenario.looper, n, name, case.options)
-            tasks[key] = DesignTask(scenario, schedule, n, name, case.options)
+            which = ("plant", criterion_of([name]), scenario.speed_cascade) if is_plant_wide(name) else (n, name)
+            key = (schedule_hash(schedule), scenario.looper, *which, case.options)
+            tasks.setdefault(key, DesignTask(scenario, schedule, n, name, case.options))
     return tasks
 
 

@@ -20,7 +20,7 @@ from millsim.control.base import ControllerOptions
 from millsim.errors import MillsimError
 from millsim.kpi import run_kpis
 from millsim.physics.flow_stress import PLANE_STRAIN_FACTOR
-from millsim.runner import build_mill, design_looper, run_scenario
+from millsim.runner import build_mill, design_looper, run_scenario, scenario_options
 from millsim.scenario import Scenario
 from millsim.schedule import Schedule
 from millsim.sim.result import SimResult
@@ -92,11 +92,15 @@ def run_case(case) -> CaseResult:
 
 
 def design_task(task: DesignTask) -> DesignOutcome:
-    """Design one looper controller into the disk cache (``MILLSIM_CACHE_DIR``) the case workers read."""
+    """Design one looper controller (for a plant-wide name, every looper's) into the disk cache
+    (``MILLSIM_CACHE_DIR``) the case workers read, with the options and the speed cascade their runs design with."""
     t0 = time.perf_counter()
     error = ""
     try:
-        design_looper(build_mill(task.scenario, task.schedule), task.number, task.controller, task.options)
+        scenario = task.scenario
+        p = build_mill(scenario, task.schedule)
+        options = scenario_options(scenario, task.options)
+        design_looper(p, task.number, task.controller, options, scenario.speed_cascade)
     except Exception as exc:  # noqa: BLE001 - the cases that need this design will fail with the same reason, in the report
         error = crash_reason(exc)
     return DesignOutcome(task.number, task.controller, task.schedule.name, time.perf_counter() - t0, error)

@@ -9,10 +9,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from millsim.control.base import check_controller_name
 from millsim.errors import MillsimError, ScenarioError
 from millsim.physics.trim import trim_mill
-from millsim.runner import build_mill, check_events, seeds_of
+from millsim.runner import build_mill, check_controller_names, check_events, seeds_of
 from millsim.scenario import load_scenario, parse_scenario
 from millsim.signals import DisturbanceTable
 from services.runs.run_archive import archive_stride
@@ -46,11 +45,10 @@ def check_run(scenario, schedule, archive_rate_hz: float, max_run_sim_s: float, 
     p = build_mill(scenario, schedule)
     check_events(scenario, p, coil_schedules)
     for i, controller_set in enumerate(scenario.controller_sets()):
-        for n in p.looper_numbers:
-            try:
-                check_controller_name(controller_set.for_looper(n))
-            except MillsimError as exc:
-                raise ScenarioError(f"controllers.{i}: {exc}") from None
+        try:
+            check_controller_names([controller_set.for_looper(n) for n in p.looper_numbers])
+        except MillsimError as exc:
+            raise ScenarioError(f"controllers.{i}: {exc}") from None
     DisturbanceTable(scenario, p, trim_mill(p), scenario.seed)  # refuses targets this mill lacks
     archive_stride(scenario, archive_rate_hz)
     total_s = scenario.duration_s * len(scenario.controller_sets()) * len(seeds_of(scenario))

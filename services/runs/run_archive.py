@@ -13,7 +13,7 @@ import numpy as np
 from millsim.errors import ScenarioError
 from millsim.params import MillParams
 from millsim.physics.trim import trim_mill
-from millsim.runner import build_mill, design_loopers
+from millsim.runner import build_mill, design_loopers, scenario_options
 from millsim.scenario import ControllerSet
 from millsim.schedule import schedule_hash
 from millsim.signals import DisturbanceTable
@@ -79,7 +79,8 @@ def archive_controllers(writer: ArchiveWriter, spec: RunSpec, controller_set: Co
     coils = {"": spec.schedule} | {f".{ref}": schedule for ref, schedule in spec.coil_schedules.items()}
     for suffix, schedule in coils.items():
         p = build_mill(spec.scenario, schedule)
-        controllers = design_loopers(p, controller_set)  # cache hits: run_scenario designed the same ones
+        options = scenario_options(spec.scenario)  # as run_scenario designs, so these are its designs, from the cache
+        controllers = design_loopers(p, controller_set, options, spec.scenario.speed_cascade)
         writer.add_metadata(
             f"millsim.controllers.{controller_set.label}{suffix}",
             {f"looper{n}": json.dumps(c.summary()) for n, c in zip(p.looper_numbers, controllers)},

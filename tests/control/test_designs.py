@@ -5,7 +5,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from millsim.control import base
+from millsim.control import base, cache
 from millsim.errors import SynthesisError
 from millsim.physics.linearize import looper_model
 from millsim.physics.trim import isolated_looper, trim_mill
@@ -18,7 +18,7 @@ def looper4_model(paper_params):
     return looper_model(segment, op.x, op.u)
 
 
-@pytest.mark.parametrize("name", base.CONTROLLERS)
+@pytest.mark.parametrize("name", base.DESIGNERS)
 def test_every_registered_name_designs_a_controller_of_that_name(name, looper4_model):
     controller = base.design_controller(name, looper4_model)
     assert controller.name == name and controller.K.shape == (2, 7)
@@ -42,11 +42,34 @@ def test_the_registry_is_read_only_and_names_its_entries_in_errors():
     assert str(excinfo.value) == f"controller: unknown name 'h-inf'; expected one of {', '.join(base.CONTROLLERS)}"
 
 
+def test_a_plant_wide_name_is_a_controller_but_has_no_design_of_one_looper(looper4_model):
+    assert set(base.PLANT_WIDE) <= set(base.CONTROLLERS) and not set(base.PLANT_WIDE) & set(base.DESIGNERS)
+    assert base.check_controller_name("plant-h2hinf") == "plant-h2hinf"
+    with pytest.raises(SynthesisError, match="'plant-hinf' is a plant-wide design"):
+        base.design_controller("plant-hinf", looper4_model)
+
+
 def test_the_cache_key_covers_every_control_module_and_the_solver_versions(monkeypatch, looper4_model):
-    modules = sorted(p.name for p in Path(base.__file__).parent.glob("*.py"))
-    assert {"base.py", "hinf.py", "norms.py", "pid.py", "pid_schemes.py", "lti.py"} <= set(modules)
-    key = base._cache_key("hinf", looper4_model, base.ControllerOptions())
-    version = base._version
-    monkeypatch.setattr(base, "_version", lambda package: "another" if package == "cvxpy" else version(package))
-    monkeypatch.setattr(base, "_CODE_HASH", base._design_code_hash())
-    assert base._cache_key("hinf", looper4_model, base.ControllerOptions()) != key
+    modules = sorted(p.name for p in Path(cache.__file__).parent.glob("*.py"))
+    assert {"base.py", "hinf.py", "norms.py", "pid.py", "plantwide.py", "coupled.py", "structure.py"} <= set(modules)
+    key = cache.content_key("hinf", (looper4_model.A,))
+    version = cache._version
+    monkeypatch.setattr(cache, "_version", lambda package: "another" if package == "cvxpy" else version(package))
+    monkeypatch.setattr(cache, "_CODE_HASH", cache._design_code_hash())
+    assert cache.content_key("hinf", (looper4_model.A,)) != key
+
+
+def test_a_design_is_the_same_object_from_memory_and_an_equal_one_from_disk(looper4_model):
+    first = base.design_controller("hinf", looper4_model)
+    assert base.design_controller("hinf", looper4_model) is first
+    cache._MEMORY.clear()
+    again = base.design_controller("hinf", looper4_model)
+    assert again is not first and np.array_equal(again.K, first.K) and again.gamma == first.gamma
+
+
+def test_a_cached_document_this_code_cannot_read_is_designed_again(monkeypatch, looper4_model):
+    first = base.design_controller("hinf", looper4_model)
+    cache._MEMORY.clear()
+    monkeypatch.setattr(cache, "_load_disk", lambda kind, key: {"name": "hinf"})  # an older layout
+    again = base.design_controller("hinf", looper4_model)
+    assert again is not first and np.allclose(again.K, first.K)
