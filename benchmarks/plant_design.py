@@ -7,7 +7,8 @@
   the peer in the same run, of the six isolated designs of the same family; the ratio is what is compared.
 * **live**: the live mill rolling in real time (a null bus: no network) while a coil change to
   ``plant-ismc-h2hinf`` is synthesised in its design process (cold cache, a schedule it has not designed);
-  the pacing lag of the blocks while the design runs against the same number of blocks just before it.
+  the pacing lag of the blocks while the design runs against the same number of blocks just before it,
+  with the design process at the server's priority and at ``DESIGN_NICENESS``, alternately.
 * ``--scan``: the option ``plant_gamma_max_factor`` (``ControllerOptions``): on each shipped schedule, with
   and without the speed cascade, the coupled norm of the plant-wide mixed design at several factors against
   that of the six isolated mixed designs on the same coupled mill, and the coupled gamma* against one
@@ -27,6 +28,7 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+import yaml
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
@@ -37,13 +39,15 @@ from millsim.control.base import ControllerOptions  # noqa: E402 - after the pat
 from millsim.control.coupled import coupled_model  # noqa: E402
 from millsim.control.plantwide import coupled_gamma, design_plant  # noqa: E402
 from millsim.physics.trim import trim_mill  # noqa: E402
-from millsim.runner import design_looper  # noqa: E402
+from millsim.runner import compare_controllers, design_looper  # noqa: E402
+from millsim.scenario import load_scenario  # noqa: E402
 from millsim.schedule import load_schedule, to_params  # noqa: E402
 from services.docs.measurements import write_measurement  # noqa: E402
+from services.live.coils import DESIGN_NICENESS  # noqa: E402
 
 SCHEDULES = ("paper-table2", "thin", "medium", "thick")
 CRITERIA = ("hinf", "h2hinf")
-SCAN_FACTORS = (1.5, 1.8, 2.0, 2.4)
+SCAN_FACTORS = (1.5, 1.8, 1.9, 2.0, 2.4)
 LAG_LIMIT_MS = 10.0
 
 
@@ -84,8 +88,10 @@ class _NullBus:
         return {"published": 0, "dropped": 0, "failed": 0, "queue_depth": 0}
 
 
-def live_stall(seconds_before: float) -> dict:
-    """The pacing lag while a plant-wide coil change is designed in the design process, against before it."""
+def live_stall(seconds_before: float, niceness: int, sigma_offset_mpa: float) -> dict:
+    """The pacing lag while a plant-wide coil change is designed in a design process of ``niceness``, against
+    the same number of blocks before it. The next coil is thick.yaml with every tension reference moved by
+    ``sigma_offset_mpa``: a model no design was made for, so the design is cold."""
     from services.live.coils import CoilPlan, DesignPool, design_coil
     from services.live.config import LiveConfig
     from services.live.mill import LiveMill
@@ -94,8 +100,12 @@ def live_stall(seconds_before: float) -> dict:
 
     store = ScheduleStore(None)
     first = store.add_file(ROOT / "schedules" / "paper-table2.yaml")
-    second = store.add_file(ROOT / "schedules" / "thick.yaml")
-    pool = DesignPool()
+    document = yaml.safe_load((ROOT / "schedules" / "thick.yaml").read_text())
+    document["name"] = f"thick-{sigma_offset_mpa:g}"
+    for looper in document["loopers"]:
+        looper["sigma_ref_mpa"] += sigma_offset_mpa
+    second = store.add(document)
+    pool = DesignPool(niceness=niceness)
     config = LiveConfig(mill="bench", block_periods=5, record_every=10, archive_dir=None, lag_window=200_000)
     mill = LiveMill(config, _NullBus(), pool)
     try:
@@ -123,7 +133,12 @@ def live_stall(seconds_before: float) -> dict:
         "blocks_over_10ms": int((a > LAG_LIMIT_MS).sum()),
         "blocks": int(a.size),
     }
-    return {"design_and_switch_s": round(design_s, 1), "during_design": summary(during), "before": summary(before)}
+    return {
+        "niceness": niceness,
+        "design_and_switch_s": round(design_s, 1),
+        "during_design": summary(during),
+        "before": summary(before),
+    }
 
 
 def gamma_max_scan() -> dict:
@@ -147,21 +162,50 @@ def gamma_max_scan() -> dict:
     return out
 
 
+def plantwide_paper_scan() -> dict:
+    """On plantwide-paper, ``plant-ismc-h2hinf`` at each factor against the isolated ``ismc-hinf`` designs (what
+    issue 14 measured against): the worst ratio over the loopers of theta rms and sigma rms, looper 1's theta
+    peak."""
+    path = ROOT / "schedules" / "scenarios" / "plantwide-paper.yaml"
+    scenario = load_scenario(path)
+    schedule = load_schedule(ROOT / "schedules" / scenario.schedule)
+    kpis = lambda name, options: compare_controllers(
+        scenario.model_copy(update={"controllers": [name]}), schedule, options
+    )["results"][name]["loopers"]
+    today = kpis("ismc-hinf", ControllerOptions())
+    out = {}
+    for factor in SCAN_FACTORS:
+        plant = kpis("plant-ismc-h2hinf", replace(ControllerOptions(), plant_gamma_max_factor=factor))
+        worst = lambda key, plant=plant: round(max(plant[n][key] / today[n][key] for n in plant), 3)
+        out[f"factor_{factor:g}"] = {
+            "worst_theta_rms_per_ismc_hinf": worst("theta_rms_deg"),
+            "worst_sigma_rms_per_ismc_hinf": worst("sigma_rms_mpa"),
+            "looper_1_theta_peak_deg": round(plant["1"]["theta_peak_deg"], 3),
+        }
+        print(f"  plantwide-paper factor {factor:g}: {out[f'factor_{factor:g}']}", flush=True)
+    return out
+
+
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json", action="store_true")
     parser.add_argument("--record", action="store_true", help="write docs/measurements/plant_design.json")
-    parser.add_argument("--live-seconds", type=float, default=5.0, help="rolling before the coil change, s")
+    parser.add_argument("--live-seconds", type=float, default=12.0, help="rolling before the coil change, s")
+    parser.add_argument("--live-runs", type=int, default=3, help="coil changes at each design niceness")
     parser.add_argument("--scan", action="store_true", help="also scan plant_gamma_max_factor")
     args = parser.parse_args(argv)
     print("synthesis (cold cache):", flush=True)
     figures = {"synthesis": synthesis_times()}
-    print("live mill while a plant-wide coil is designed:", flush=True)
-    figures["live"] = live_stall(args.live_seconds)
-    print(f"  {figures['live']}", flush=True)
+    print("live mill while a plant-wide coil is designed (cold cache, a schedule not designed yet):", flush=True)
+    # alternating, so that both settings see the same spells of a shared machine
+    settings = [(0, DESIGN_NICENESS)[i % 2] for i in range(2 * args.live_runs)]
+    figures["live"] = [live_stall(args.live_seconds, niceness, 0.01 * (i + 1)) for i, niceness in enumerate(settings)]
+    for row in figures["live"]:
+        print(f"  {row}", flush=True)
     if args.scan:
         print("plant_gamma_max_factor scan (plant-wide coupled norm / isolated designs' coupled norm):", flush=True)
         figures["gamma_max_scan"] = gamma_max_scan()
+        figures["gamma_max_scan_plantwide_paper"] = plantwide_paper_scan()
     if args.json:
         print(json.dumps(figures))
     if args.record:

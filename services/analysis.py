@@ -4,8 +4,8 @@ from pathlib import Path
 
 import numpy as np
 
-from millsim.control.base import PLANT_PREFIX, design_controller, is_plant_wide
-from millsim.control.coupled import coupled_model
+from millsim.control.base import PAPER_C, PAPER_H, PLANT_PREFIX, design_controller, is_plant_wide
+from millsim.control.coupled import coupled_model, steady_state_index
 from millsim.control.delay import sampled_plant_loop
 from millsim.control.plantwide import coupled_gamma, criterion_of, design_plant
 from millsim.errors import ScheduleError, SynthesisError
@@ -108,6 +108,33 @@ def simulate_report(scenario_path, controllers: list[str] | None = None):
     )
     runs = {label: results[0] for label, results in report.pop("_runs").items()}
     return report, runs
+
+
+def isolated_looper_kpis(scenario_path, controller: str) -> dict[str, dict]:
+    """The scenario's disturbances on each looper's isolated segment alone (the paper's plant) under
+    ``controller``: that looper's KPIs, by looper number."""
+    path = Path(scenario_path)
+    scenario = load_scenario(path)
+    schedule = load_schedule(resolve_schedule_path(scenario, path))
+    kpis = {}
+    for n in to_params(schedule).looper_numbers:
+        alone = scenario.model_copy(update={"looper": n, "controllers": [controller]})
+        kpis[str(n)] = compare_controllers(alone, schedule)["results"][controller]["loopers"][str(n)]
+    return kpis
+
+
+def steady_state_indices(scenario_path, result) -> dict[str, float]:
+    """Per looper, the H-infinity index no controller with integral action avoids under the disturbances of
+    ``result`` (a run of the scenario): ``millsim.control.coupled.steady_state_index`` with their mean and rms
+    over the KPI window."""
+    path = Path(scenario_path)
+    scenario = load_scenario(path)
+    p = to_params(load_schedule(resolve_schedule_path(scenario, path)))
+    coupled = coupled_model(p, trim_mill(p), scenario.speed_cascade)
+    w = result.w_paper[result.t_s >= scenario.window_start_s() - 1e-12]  # (samples, loopers, [w_omega, w_xi])
+    rms = np.sqrt(np.mean(np.sum(w**2, axis=2), axis=0))
+    floors = steady_state_index(coupled, w.mean(axis=0).ravel(), rms, PAPER_C, PAPER_H)
+    return {str(n): float(f) for n, f in zip(p.looper_numbers, floors)}
 
 
 def trim_table_rows(schedule_path):

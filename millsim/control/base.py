@@ -50,9 +50,12 @@ class ControllerOptions:
     ``plant_gamma_max_factor`` is the plant-wide mixed design's bound (:mod:`millsim.control.plantwide`), a
     multiple of the coupled mill's gamma*, the coupled effort floor at DC: 2.0-2.8 times one looper's without
     the speed cascade (the first stands must carry the mass-flow disturbances of every gap downstream),
-    1.6-2.2 with it. Measured by ``benchmarks/plant_design.py --scan`` on the four shipped schedules: at 1.8
-    the plant-wide design's coupled norm is 73-90 % of the six isolated mixed designs' on the same coupled
-    mill, at 2.0 97-100 % without the cascade, at 2.4 113-118 % (above them) without it.
+    1.6-2.2 with it. The factor trades the coupled norm against the angles, and was chosen inside the window
+    where both of issue 14's bars hold (``benchmarks/plant_design.py --scan``): at 1.9 the plant-wide design's
+    coupled norm is 77-95 % of the six isolated mixed designs' on the same coupled mill (the four shipped
+    schedules, with and without the cascade), and on plantwide-paper no looper's theta rms is above 0.955 of
+    the isolated ismc-hinf designs'. At 1.8 the norm has more room (73-90 %) but looper 3's theta rms is 1.026
+    of ismc-hinf's; at 2.0 the norm is 97-100 % of the isolated designs' without the cascade.
     """
 
     C: tuple = tuple(map(tuple, PAPER_C))
@@ -67,7 +70,7 @@ class ControllerOptions:
     h2_input_weight: float = 0.01
     gamma_max_factor: float = 2.4
     pole_band_per_s: tuple = (-300.0, -0.5)
-    plant_gamma_max_factor: float = 1.8
+    plant_gamma_max_factor: float = 1.9
 
 
 @dataclass(frozen=True)

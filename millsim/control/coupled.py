@@ -171,3 +171,20 @@ def held_steady_state(coupled: CoupledModel, w: np.ndarray) -> HeldSteadyState:
     x = np.zeros(len(names))
     x[free] = y[: len(free)]
     return HeldSteadyState(x, y[len(free) :])
+
+
+def steady_state_index(coupled: CoupledModel, w_mean: np.ndarray, w_rms: np.ndarray, C, H) -> np.ndarray:
+    """Per looper, the part of Figure 7's index ``sqrt(int |z_j|^2 / int |w_j|^2)`` that no controller holding
+    every ``theta`` and ``sigma`` at its reference can avoid, for disturbances of mean ``w_mean`` (by
+    disturbance, ``coupled.model.disturbances``) and per-looper rms ``w_rms``.
+
+    The mean of ``|z_j|^2`` is at least the square of the mean of ``z_j`` (Jensen), and once the loop has settled
+    the mean of ``z_j`` is the held steady state's (:func:`held_steady_state`), less its ``q`` and ``p`` rows,
+    which depend on the controller: so the index is at least ``|z_j (steady state)| / w_rms_j``, up to the
+    transients of the window.
+    """
+    held = held_steady_state(coupled, w_mean)
+    C_all, H_all = coupled.weights(C, H)
+    z = C_all @ held.x + H_all @ held.u
+    rows = np.asarray(C).shape[0]
+    return np.array([np.linalg.norm(z[rows * j : rows * (j + 1)]) / w_rms[j] for j in range(coupled.n_loopers)])

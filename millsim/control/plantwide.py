@@ -10,8 +10,8 @@ exactly zero off its blocks. ``plant-NAME`` is the plant-wide design of family `
 - ``hinf`` (``plant-hinf``, ``plant-ismc-hinf``): Lemma 1 on the coupled plant with the paper's ``z`` of
   every looper stacked; ``min rho``, then the smallest gain bound within ``(1 + delta)^2 rho*``, as for one
   looper, but with the closed-loop poles in ``pole_band_per_s`` in both solves. Without the band, a
-  block-diagonal ``X`` reaches the coupled ``gamma*`` only with speed loops near -9e4 1/s, which no sampled
-  loop survives: near the optimum, decentralised feedback decouples the loopers by sheer gain.
+  block-diagonal ``X`` reaches the coupled ``gamma*`` only with speed loops near -9e4 1/s (medium), which
+  no sampled loop survives: near the optimum, decentralised feedback decouples the loopers by sheer gain.
 - ``h2hinf`` (``plant-h2hinf``, ``plant-ismc-h2hinf``): the mixed design of :mod:`millsim.control.h2hinf` on
   the coupled plant, with ``||T_zw||_inf <= plant_gamma_max_factor * gamma*``, ``gamma*`` the infimum of
   Lemma 1 over block-diagonal feedbacks of the coupled plant (the coupled effort floor at DC).
@@ -101,7 +101,9 @@ def plant_controllers(
         return {}
     synthesis = design_plant(coupled, criterion, options)
     return {
-        j: block_controller(coupled, j, name, synthesis, options) for j, name in enumerate(names) if is_plant_wide(name)
+        j: _block_controller(coupled, j, name, synthesis, options)
+        for j, name in enumerate(names)
+        if is_plant_wide(name)
     }
 
 
@@ -174,7 +176,7 @@ def _h2hinf(plant, structure, coupled, options):
 _CRITERIA = {"hinf": _hinf, "h2hinf": _h2hinf}
 
 
-def block_controller(
+def _block_controller(
     coupled: CoupledModel, j: int, name: str, synthesis: PlantSynthesis, options: ControllerOptions
 ) -> LooperController:
     """Looper ``j``'s block of the plant-wide gain, with its own block's nominal model for the sliding surface."""

@@ -1,11 +1,12 @@
-# The paper's section-5 disturbances on every looper of the medium schedule, all loopers ismc-hinf.
+# The paper's section-5 disturbances on every looper of the medium schedule: each family's six isolated
+# designs against the same family designed plant-wide on the coupled mill (issue 14), side by side.
 name: plantwide-paper
 description: "medium schedule, w_xi, w_omega and actuator noise of section 5 on all six loopers from t = 1 s, 30 s"
 schedule: medium.yaml
 duration_s: 30.0
 control_period_s: 0.001
 seed: 1
-controllers: [ismc-hinf]
+controllers: [ismc-hinf, plant-ismc-hinf, ismc-h2hinf, plant-ismc-h2hinf]
 disturbances:
   - {channel: w_xi_cm_s, loopers: all, start_s: 1.0, signal: {kind: constant, value: -0.4}}
   - {channel: w_xi_cm_s, loopers: all, start_s: 1.0, signal: {kind: sine, amplitude: -0.4, frequency_rad_s: 10.0, phase_rad: 3.0}}

@@ -7,7 +7,7 @@ what "the regression passes" means.
 """
 
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cache
 from pathlib import Path
 
@@ -15,7 +15,15 @@ import numpy as np
 
 from millsim import paper
 from millsim.control.norms import hinf_norm
-from services.analysis import linear_model_report, simulate_report, synthesis_report, trim_table_rows
+from services.analysis import (
+    isolated_looper_kpis,
+    linear_model_report,
+    plant_synthesis_report,
+    simulate_report,
+    steady_state_indices,
+    synthesis_report,
+    trim_table_rows,
+)
 from services.docs.measurements import provenance, read_measurement
 from services.docs.regions import EXACT, Tolerance
 from services.regress.baselines import DEFAULT_TOLERANCES
@@ -132,6 +140,124 @@ def kpi_table(report: dict) -> str:
     return table(headers, rows)
 
 
+def plant_synth_section(schedules: Path) -> Section:
+    """``synth medium --controller plant-NAME``: the plant-wide designs against their family's isolated designs,
+    both on the coupled mill, without and with the speed cascade in the model."""
+
+    def render() -> str:
+        rows = []
+        for name in ("plant-hinf", "plant-h2hinf"):
+            for cascade in (False, True):
+                r = _plant_synthesis(schedules / "medium.yaml", name, cascade)
+                rows.append(
+                    [
+                        f"`{name}`",
+                        "on" if cascade else "off",
+                        number(r["gamma"]),
+                        number(r["gamma_isolated_designs"]),
+                        number(r["gamma_opt"]),
+                        number(r.get("gamma_max")),
+                        number(r.get("h2_norm")),
+                        number(r.get("h2_bound")),
+                        number(r["spectral_radius_delay_1"], 6),
+                        number(r["spectral_radius_delay_1_isolated_designs"], 6),
+                        number(min(pole[0] for pole in r["poles"])),
+                        number(r["max_abs_K"], 3),
+                    ]
+                )
+        headers = [
+            "design",
+            "cascade",
+            "γ, plant-wide",
+            "γ, six isolated designs",
+            "LMI infimum γ*",
+            "γ_max",
+            "H2",
+            "H2 bound",
+            "ρ delay 1, plant-wide",
+            "ρ delay 1, isolated",
+            "fastest pole (1/s)",
+            "max \\|K\\|",
+        ]
+        return table(headers, rows)
+
+    return Section("plant-synth", render, tolerance=SOLVER)
+
+
+@cache
+def _alone(path: Path, family: str) -> dict:
+    return isolated_looper_kpis(path, family)
+
+
+@cache
+def _plant_synthesis(schedule: Path, name: str, cascade: bool) -> dict:
+    return plant_synthesis_report(schedule, name, cascade)
+
+
+def plantwide_bars_section(schedules: Path, scenarios: Path) -> Section:
+    """What issue 14 asks to hold on plantwide-paper, for each plant-wide family: the measured figure, its limit."""
+    path = scenarios / "plantwide-paper.yaml"
+
+    def render() -> str:
+        report, _ = _simulated(path)
+        results = report["results"]
+        today = results["ismc-hinf"]["loopers"]  # the isolated design the issue measured against
+        rows = []
+        for family in ("hinf", "h2hinf"):
+            plant, kpis = f"plant-ismc-{family}", results[f"plant-ismc-{family}"]["loopers"]
+            synth = _plant_synthesis(schedules / "medium.yaml", f"plant-{family}", False)
+            alone = _alone(path, f"ismc-{family}")
+            checks = [
+                ("coupled γ", synth["gamma"], "<", synth["gamma_isolated_designs"]),
+                ("looper 1 θ peak (deg)", kpis["1"]["theta_peak_deg"], "<", 1.5),
+                ("worst θ rms / ismc-hinf's", _worst_ratio(kpis, today, "theta_rms_deg"), "≤", 1.0),
+                ("worst σ rms / ismc-hinf's", _worst_ratio(kpis, today, "sigma_rms_mpa"), "≤", 1.0),
+                (f"worst H∞ index / ismc-{family} alone", _worst_ratio(kpis, alone, "hinf_index"), "≤", 1.25),
+                ("ρ, one period of delay", synth["spectral_radius_delay_1"], "<", 1.0),
+            ]
+            for what, value, relation, limit in checks:
+                holds = value < limit if relation == "<" else value <= limit
+                rows.append(
+                    [f"`{plant}`", what, number(value), f"{relation} {number(limit)}", "yes" if holds else "no"]
+                )
+        return table(["design", "figure", "measured", "limit", "holds"], rows)
+
+    return Section("plantwide-bars", render, tolerance=Tolerance(rel=0.05, abs=0.005))
+
+
+def _worst_ratio(kpis: dict, reference: dict, key: str) -> float:
+    """The largest ratio of a KPI to the reference's, over the loopers."""
+    return max(kpis[n][key] / reference[n][key] for n in kpis)
+
+
+def plantwide_index_section(scenarios: Path) -> Section:
+    """Figure 7's index per looper on plantwide-paper: each design's, the isolated single-looper index of its
+    family (the paper's plant, same disturbances), and the steady-state part no integral controller avoids."""
+    path = scenarios / "plantwide-paper.yaml"
+
+    def render() -> str:
+        report, runs = _simulated(path)
+        floor = steady_state_indices(path, next(iter(runs.values())))
+        alone = {family: _alone(path, family) for family in ("ismc-hinf", "ismc-h2hinf")}
+        labels = list(report["results"])
+        rows = []
+        for n in sorted(floor, key=int):
+            cells = [number(report["results"][label]["loopers"][n]["hinf_index"]) for label in labels]
+            isolated = [number(alone[f][n]["hinf_index"]) for f in alone]
+            rows.append([n, *isolated, *(number(1.25 * alone[f][n]["hinf_index"]) for f in alone), number(floor[n])])
+            rows[-1] += cells
+        headers = [
+            "looper",
+            *(f"{f} alone" for f in alone),
+            *(f"1.25 × {f} alone" for f in alone),
+            "steady-state part",
+            *labels,
+        ]
+        return table(headers, rows)
+
+    return Section("plantwide-index", render, tolerance=Tolerance(rel=0.05, abs=0.05))
+
+
 def engine_section(root: Path) -> Section:
     def render() -> str:
         doc = read_measurement(root, "engine")
@@ -168,6 +294,43 @@ def engine_section(root: Path) -> Section:
     return Section("bench:engine", render)
 
 
+def plant_design_bench_section(root: Path) -> Section:
+    """``benchmarks/plant_design.py --record``: synthesis times against the isolated designs, the live mill's lag
+    while a plant-wide coil is designed."""
+
+    def render() -> str:
+        doc = read_measurement(root, "plant_design")
+        f = doc["figures"]
+        rows = [
+            [
+                key.split("/")[0],
+                f"`plant-{key.split('/')[1]}`",
+                f"{v['plant_s']:g} s",
+                f"{v['isolated_six_s']:g} s",
+                f"{v['ratio']:g}×",
+            ]
+            for key, v in f["synthesis"].items()
+        ]
+        synthesis = table(["schedule", "design", "plant-wide, 43 states", "six isolated, 7 states", "ratio"], rows)
+        rows = []
+        for niceness in sorted({run["niceness"] for run in f["live"]}):
+            runs = [run for run in f["live"] if run["niceness"] == niceness]
+            design_s = ", ".join(f"{run['design_and_switch_s']:g}" for run in runs)
+            rows.append([f"niceness {niceness}, while it designs ({design_s} s)", _lag_cells(runs, "during_design")])
+            rows.append([f"niceness {niceness}, as many blocks just before", _lag_cells(runs, "before")])
+        stall = table(["design process", "pacing lag (ms): p99 of each run; max of all; blocks"], rows)
+        return synthesis + "\n\n" + stall + "\n\n" + provenance(doc)
+
+    return Section("bench:plant-design", render)
+
+
+def _lag_cells(runs: list[dict], window: str) -> str:
+    """The p99 of each run, the largest lag of all, and the blocks over 10 ms of all, in one cell."""
+    p99 = ", ".join(f"{run[window]['p99_ms']:g}" for run in runs)
+    over, blocks = (sum(run[window][k] for run in runs) for k in ("blocks_over_10ms", "blocks"))
+    return f"p99 {p99}; max {max(run[window]['max_ms'] for run in runs):g}; {over} of {blocks} over 10 ms"
+
+
 def readme_sections(root: Path) -> list[Section]:
     """Every generated region of the README, in the order they appear."""
     schedules, docs = root / "schedules", root / "docs"
@@ -177,4 +340,12 @@ def readme_sections(root: Path) -> list[Section]:
         synth_section(schedules),
         schedule_check_section(schedules, "medium"),
         *(scenario_section(scenarios, name, docs) for name in ("paper-fig5", "matched-bias", "plantwide-paper")),
+        plant_synth_section(schedules),
+        plantwide_bars_section(schedules, scenarios),
+        plantwide_index_section(scenarios),
+        *(
+            replace(scenario_section(scenarios, name, docs), figure=None)
+            for name in ("plantwide-thin", "plantwide-agc")
+        ),
+        plant_design_bench_section(root),
     ]

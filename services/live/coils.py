@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import logging
+import os
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -73,21 +74,29 @@ def design_coil(plan: CoilPlan) -> CoilDesign:
     return CoilDesign(plan, p, tuple(design_loopers(p, plan.controller_set())))
 
 
-def _warm_up() -> None:
+# The design process's niceness: a plant-wide design keeps a core busy for seconds, and on a machine of two
+# cores the pacing thread must win that core whenever it wants it (benchmarks/plant_design.py measures both).
+DESIGN_NICENESS = 10
+
+
+def _warm_up(niceness: int = 0) -> None:
     """The design process's initializer; unpickling it imports this module, and with it the synthesis stack."""
     ignore_interrupts()
+    if niceness:
+        os.nice(niceness)
 
 
 class DesignPool:
-    """One design process (spawned, so no thread of the server is forked); replaced if it dies."""
+    """One design process (spawned, so no thread of the server is forked), below the server's priority by
+    ``niceness``; replaced if it dies."""
 
-    def __init__(self, max_workers: int = 1):
-        self._max_workers = max_workers
+    def __init__(self, max_workers: int = 1, niceness: int = DESIGN_NICENESS):
+        self._max_workers, self._niceness = max_workers, niceness
         self._lock = threading.Lock()
         self._executor = self._new()
 
     def _new(self) -> cf.ProcessPoolExecutor:
-        executor = spawn_pool(self._max_workers, initializer=_warm_up)
+        executor = spawn_pool(self._max_workers, initializer=_warm_up, initargs=(self._niceness,))
         self.warm = executor.submit(_warm_up)  # start the process now, not at the first coil change
         return executor
 

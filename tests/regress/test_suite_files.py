@@ -128,3 +128,15 @@ def test_ismc_rho_is_a_flag_of_millsim_regress_and_never_rewrites_baselines(tmp_
     assert args.ismc_rho == 0.0
     with pytest.raises(MillsimError, match=r"^update_baselines: refused with --ismc-rho"):
         regress(args)
+
+
+def test_a_plant_wide_design_is_one_synthesis_task_for_all_its_loopers(suite):
+    from services.regress.batch import design_tasks
+
+    entry = next(e for e in suite if e.name == "plantwide-paper")
+    tasks = {key: task for case in cases_of(entry) for key, task in design_tasks(case).items()}
+    plant = [task.controller for key, task in tasks.items() if "plant" in key]
+    assert sorted(plant) == ["plant-ismc-h2hinf", "plant-ismc-hinf"]  # one per criterion, not one per looper
+    assert len(tasks) == 6 + 6 + 2  # every looper's isolated ismc-hinf and ismc-h2hinf, the two plant-wide
+    thin = next(e for e in suite if e.name == "plantwide-thin")
+    assert all(key[4] is True for case in cases_of(thin) for key in design_tasks(case) if "plant" in key)  # cascade

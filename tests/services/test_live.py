@@ -51,6 +51,18 @@ def events_of(collector, mill, kind):
     return [payload for _, payload in collector.of(keys.events(mill)) if payload["kind"] == kind]
 
 
+def next_coil_rolling(client, before, wait_for, timeout_s):
+    """The mill's state once a coil after ``before``'s is rolling."""
+    return wait_for(
+        lambda: (lambda s: s if s["coil"] > before["coil"] and s["status"] == "rolling" else None)(
+            client.get("/mill/state").json()
+        ),
+        timeout_s=timeout_s,
+        what="the next coil",
+        poll_s=0.1,
+    )
+
+
 def publisher_for(wait_for, session, key):
     publisher = session.declare_publisher(key)
     wait_for(lambda: publisher.matching_status.matching, what="the mill's setpoint subscriber")
@@ -232,14 +244,7 @@ def test_coil_change_synthesizes_then_switches_and_archives_each_coil(live_serve
     assert during["status"] == "synthesizing" and during["pending"]["schedule"]["name"] == "paper-table2-9mpa"
     assert during["rolling"] and during["coil"] == before["coil"]  # the old coil rolls on meanwhile
     assert client.put("/mill/schedule", json={"schedule_id": "paper-table2"}).status_code == 409
-    state = wait_for(
-        lambda: (lambda s: s if s["coil"] > before["coil"] and s["status"] == "rolling" else None)(
-            client.get("/mill/state").json()
-        ),
-        timeout_s=90,
-        what="the new coil",
-        poll_s=0.1,
-    )
+    state = next_coil_rolling(client, before, wait_for, timeout_s=90)
     assert state["schedule"]["name"] == "paper-table2-9mpa"
     # MPa -> Pa -> MPa is exact for most values, not all: the same tension to the last digits
     assert all(lp["sigma_ref_mpa"] == pytest.approx(sigma_mpa, rel=1e-12) for lp in state["loopers"])
@@ -354,4 +359,26 @@ def test_a_coil_change_naming_a_looper_the_schedule_lacks_is_refused_before_synt
     response = client.put("/mill/schedule", json={"schedule_id": "paper-table2", "loopers": {"9": "hinf"}})
     assert response.status_code == 422
     assert response.json()["detail"] == "loopers: 9 is not a looper of this mill (1..6)"
+    assert client.get("/mill/state").json()["pending"]["schedule"] is None
+
+
+def test_a_coil_change_to_a_plant_wide_design_designs_all_loopers_together(live_server, client, wait_for):
+    before = client.get("/mill/state").json()
+    response = client.put("/mill/schedule", json={"schedule_id": "thin", "controller": "plant-ismc-h2hinf"})
+    assert response.status_code == 202, response.text
+    state = next_coil_rolling(client, before, wait_for, timeout_s=110)
+    assert state["schedule"]["name"] == "thin"
+    assert [lp["controller"] for lp in state["loopers"]] == ["plant-ismc-h2hinf"] * 6
+    time.sleep(0.5)
+    after = client.get("/mill/state").json()
+    assert after["t_s"] > state["t_s"] and all(
+        abs(lp["theta_deg"] - lp["theta_ref_deg"]) < 0.05 for lp in after["loopers"]
+    )
+
+
+def test_plant_wide_designs_of_two_criteria_are_refused_before_synthesis(client):
+    body = {"schedule_id": "paper-table2", "controller": "plant-hinf", "loopers": {"3": "plant-h2hinf"}}
+    response = client.put("/mill/schedule", json=body)
+    assert response.status_code == 422
+    assert "plant-wide designs of different criteria (plant-h2hinf, plant-hinf)" in response.json()["detail"]
     assert client.get("/mill/state").json()["pending"]["schedule"] is None
