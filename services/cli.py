@@ -20,6 +20,7 @@ from services.tables import (
     format_archive_info,
     format_kpi_report,
     format_linear_model,
+    format_plant_synthesis,
     format_synthesis,
     format_trim_table,
 )
@@ -40,12 +41,22 @@ def cmd_linearize(args) -> None:
 
 
 def cmd_synth(args) -> None:
-    from services.analysis import synthesis_report
+    from services.analysis import plant_synthesis_report, synthesis_report
 
-    with spinner(f"synthesising {args.controller} for looper {args.looper} (LMI, Clarabel)"):
-        report = synthesis_report(schedule_file(args.schedule), args.looper, args.at, args.controller)
+    if args.looper is None:
+        if args.at == "printed":
+            raise MillsimError("--at printed: a plant-wide design is made at the trim of the whole mill")
+        with spinner(f"synthesising {args.controller} for every looper together (LMI, Clarabel)"):
+            report = plant_synthesis_report(schedule_file(args.schedule), args.controller, args.speed_cascade)
+    else:
+        if args.speed_cascade:
+            raise MillsimError("--speed-cascade: only a plant-wide design (no --looper) has the cascade in its model")
+        with spinner(f"synthesising {args.controller} for looper {args.looper} (LMI, Clarabel)"):
+            report = synthesis_report(schedule_file(args.schedule), args.looper, args.at, args.controller)
     if args.json:
         _print_json(report)
+    elif args.looper is None:
+        print(format_plant_synthesis(report))
     else:
         print(format_synthesis(report))
 
@@ -130,11 +141,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_linearize)
 
-    p = sub.add_parser("synth", help="design one looper's controller and measure it (gamma, poles, delay margin)")
+    p = sub.add_parser("synth", help="design a looper's controller, or without --looper a plant-wide design of all")
     p.add_argument("schedule")
-    p.add_argument("--looper", type=int, required=True)
+    p.add_argument("--looper", type=int, help="one looper's design; omit for a plant-wide (plant-NAME) design")
     p.add_argument("--at", choices=("auto", "printed", "trim"), default="auto")
-    p.add_argument("--controller", default="hinf", help="any controller name (pid, hinf, h2hinf, ismc-h2hinf, ...)")
+    p.add_argument("--controller", default="hinf", help="any controller name (pid, hinf, h2hinf, plant-h2hinf, ...)")
+    p.add_argument("--speed-cascade", action="store_true", help="plant-wide: the design model has the cascade")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_synth)
 

@@ -81,6 +81,22 @@ def format_synthesis(report: dict) -> str:
     return "\n".join(lines)
 
 
+def format_plant_synthesis(report: dict) -> str:
+    """``millsim synth`` without ``--looper``: the coupled norms, the delay check, then each looper's K block."""
+    lines = [
+        f"{report['controller']} on the coupled mill ({report['operating_point']}, "
+        f"speed cascade {'on' if report['speed_cascade'] else 'off'}), synthesised in {report['synthesis_s']:.1f} s",
+        f"gamma = {report['gamma']:.5f} (coupled closed loop), gamma_opt = {_figure(report['gamma_opt'], '.5f')}, "
+        f"isolated designs of the family on the same mill: {report['gamma_isolated_designs']:.5f}",
+        f"spectral radius with one period of delay {report['spectral_radius_delay_1']:.6f}, "
+        f"max|K| = {report['max_abs_K']:.4g}",
+    ]
+    for number, entry in report["loopers"].items():
+        lines.append(f"looper {number} K:")
+        lines += ["  ".join(f"{v:9.4f}" for v in row) for row in entry["K"]]
+    return "\n".join(lines)
+
+
 def format_archive_info(info: dict) -> str:
     """``millsim archive info``: what, how long, which coil and controllers, then the channels and their counts."""
     record = dict(info["metadata"].get("millsim", {}))

@@ -5,15 +5,17 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import logging
+import os
 import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from millsim.control.base import LooperController, check_controller_name
+from millsim.control.base import LooperController, is_plant_wide
 from millsim.errors import MillsimError
 from millsim.params import MillParams
-from millsim.runner import design_looper
+from millsim.runner import check_controller_names, design_looper, design_loopers
+from millsim.scenario import ControllerSet
 from millsim.schedule import Schedule, to_params
 from services.procs import ignore_interrupts, spawn_pool
 from services.telemetry import TelemetryKeys
@@ -33,6 +35,9 @@ class CoilPlan:
 
     def controller_for(self, number: int) -> str:
         return self.loopers.get(number, self.controller)
+
+    def controller_set(self) -> ControllerSet:
+        return ControllerSet(label=self.controller, default=self.controller, loopers=self.loopers)
 
 
 @dataclass(frozen=True)
@@ -57,41 +62,57 @@ class Coil:
 
 def check_plan(plan: CoilPlan) -> None:
     """Refuse, before any synthesis, controller names or looper numbers the plan's mill cannot take."""
-    check_controller_name(plan.controller)
     p = to_params(plan.schedule)  # 0.2 ms, and it cannot fail: the stored schedule passed the same trim
-    for number, name in plan.loopers.items():
+    for number in plan.loopers:
         p.looper_index(number, "loopers")
-        check_controller_name(name)
+    check_controller_names([plan.controller_for(n) for n in p.looper_numbers])
 
 
 def design_coil(plan: CoilPlan, on_looper: Callable[[int, LooperController, float], None] | None = None) -> CoilDesign:
-    """Trim the schedule and synthesise every looper's controller (runs in the design process);
-    ``on_looper(number, controller, seconds)`` hears of each one as it is done."""
+    """Trim the schedule and synthesise every looper's controller, the plant-wide ones together (runs in the
+    design process); ``on_looper(number, controller, seconds)`` hears of each one as it is done (of every
+    looper at once when they are designed together)."""
     p = to_params(plan.schedule)
-    controllers = []
+    controller_set = plan.controller_set()
+    if any(is_plant_wide(controller_set.for_looper(n)) for n in p.looper_numbers):
+        started = time.perf_counter()
+        controllers = design_loopers(p, controller_set)
+        for n, controller in zip(p.looper_numbers, controllers):
+            if on_looper is not None:
+                on_looper(n, controller, time.perf_counter() - started)
+        return CoilDesign(plan, p, tuple(controllers))
+    designed = []
     for n in p.looper_numbers:
         started = time.perf_counter()
-        controllers.append(design_looper(p, n, plan.controller_for(n)))
+        designed.append(design_looper(p, n, plan.controller_for(n)))
         if on_looper is not None:
-            on_looper(n, controllers[-1], time.perf_counter() - started)
-    return CoilDesign(plan, p, tuple(controllers))
+            on_looper(n, designed[-1], time.perf_counter() - started)
+    return CoilDesign(plan, p, tuple(designed))
 
 
-def _warm_up() -> None:
+# The design process's niceness: a plant-wide design keeps a core busy for seconds, and on a machine of two
+# cores the pacing thread must win that core whenever it wants it (benchmarks/plant_design.py measures both).
+DESIGN_NICENESS = 10
+
+
+def _warm_up(niceness: int = 0) -> None:
     """The design process's initializer; unpickling it imports this module, and with it the synthesis stack."""
     ignore_interrupts()
+    if niceness:
+        os.nice(niceness)
 
 
 class DesignPool:
-    """One design process (spawned, so no thread of the server is forked); replaced if it dies."""
+    """One design process (spawned, so no thread of the server is forked), below the server's priority by
+    ``niceness``; replaced if it dies."""
 
-    def __init__(self, max_workers: int = 1):
-        self._max_workers = max_workers
+    def __init__(self, max_workers: int = 1, niceness: int = DESIGN_NICENESS):
+        self._max_workers, self._niceness = max_workers, niceness
         self._lock = threading.Lock()
         self._executor = self._new()
 
     def _new(self) -> cf.ProcessPoolExecutor:
-        executor = spawn_pool(self._max_workers, initializer=_warm_up)
+        executor = spawn_pool(self._max_workers, initializer=_warm_up, initargs=(self._niceness,))
         self.warm = executor.submit(_warm_up)  # start the process now, not at the first coil change
         return executor
 

@@ -10,7 +10,9 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from millsim.control.base import is_plant_wide
 from millsim.control.pid import PID_SCHEMES
+from millsim.control.plantwide import criterion_of
 from millsim.runner import scenario_options
 from millsim.schedule import schedule_hash, to_params
 from services.regress.results import CaseResult, DesignOutcome
@@ -39,7 +41,8 @@ class BatchRun:
 
 
 def design_tasks(case: Case) -> dict[tuple, DesignTask]:
-    """The designs a case's run starts with, keyed by what makes them distinct (as the design cache does)."""
+    """The designs a case's run starts with, keyed by what makes them distinct (as the design cache does): one
+    per looper, and one for all the loopers of a plant-wide design (its criterion, with or without the cascade)."""
     scenario = case.scenario
     options = scenario_options(scenario, case.options)  # what run_scenario designs with: its design section too
     tasks = {}
@@ -47,8 +50,9 @@ def design_tasks(case: Case) -> dict[tuple, DesignTask]:
         numbers = [scenario.looper] if scenario.looper is not None else to_params(schedule).looper_numbers
         for n in numbers:
             name = case.controller_set.for_looper(n)
-            key = (schedule_hash(schedule), scenario.looper, n, name, options)
-            tasks[key] = DesignTask(scenario, schedule, n, name, options)
+            which = ("plant", criterion_of([name]), scenario.speed_cascade) if is_plant_wide(name) else (n, name)
+            key = (schedule_hash(schedule), scenario.looper, *which, options)
+            tasks.setdefault(key, DesignTask(scenario, schedule, n, name, options))
     return tasks
 
 

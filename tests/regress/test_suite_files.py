@@ -147,3 +147,15 @@ def test_the_designs_made_before_the_runs_are_the_ones_the_runs_use(suite_dir, m
     for case, task in zip(cases, tasks):
         assert worker.design_task(task).error == ""
         assert used[-1] == scenario_options(case.scenario, case.options)
+
+
+def test_a_plant_wide_design_is_one_synthesis_task_for_all_its_loopers(suite):
+    from services.regress.batch import design_tasks
+
+    entry = next(e for e in suite if e.name == "plantwide-paper")
+    tasks = {key: task for case in cases_of(entry) for key, task in design_tasks(case).items()}
+    plant = [task.controller for key, task in tasks.items() if "plant" in key]
+    assert sorted(plant) == ["plant-ismc-h2hinf", "plant-ismc-hinf"]  # one per criterion, not one per looper
+    assert len(tasks) == 6 + 6 + 2  # every looper's isolated ismc-hinf and ismc-h2hinf, the two plant-wide
+    thin = next(e for e in suite if e.name == "plantwide-thin")
+    assert all(key[4] is True for case in cases_of(thin) for key in design_tasks(case) if "plant" in key)  # cascade

@@ -1,0 +1,156 @@
+"""Benchmark tables, rendered from the measurements the benchmarks record (``--record``)."""
+
+from pathlib import Path
+
+import numpy as np
+
+from services.docs.markdown import Section, table
+from services.docs.measurements import provenance, read_measurement
+
+
+def engine_section(root: Path) -> Section:
+    def render() -> str:
+        doc = read_measurement(root, "engine")
+        f = doc["figures"]
+        sizes = list(f["rtf_batch"])
+        per = lambda d, unit="×": " / ".join(f"{d[n]:g}{unit}" for n in sizes)
+        rows = [
+            ["one 60 s plant-wide run, six ismc-hinf loopers, 1 ms control (`rtf_single`)", f"{f['rtf_single']:g}×"],
+            [f"batch of {' / '.join(sizes)}, aggregate (`rtf_batch`)", per(f["rtf_batch"])],
+            [f"µs per member-period at {' / '.join(sizes)}", per(f["us_per_member_period"], "")],
+            [
+                "speed-up over solve_ivp of the same closed loop (`speedup_vs_solve_ivp`)",
+                f"{f['speedup_vs_solve_ivp']:g}×",
+            ],
+        ]
+        rows += [
+            [f"batch of {sizes[-1]} recording one period in {key.rsplit('_', 1)[1]} (`{key}`)", f"{f[key]:g}×"]
+            for key in f
+            if key.startswith("rtf_batch_100_record_every_")
+        ]
+        rows += [
+            [
+                f"batch of {sizes[-1]} keeping every Block (`rtf_batch_100_blocks_kept`)",
+                f"{f['rtf_batch_100_blocks_kept']:g}×",
+            ],
+            [
+                "outside the clock: disturbance tables (µs per period), compile or cache load (s)",
+                f"{f['outside_the_clock']['disturbance_table_us_per_period']:g} µs, "
+                f"{f['outside_the_clock']['compile_or_load_s']:g} s",
+            ],
+        ]
+        return table(["figure", "measured"], rows) + "\n\n" + provenance(doc)
+
+    return Section("bench:engine", render)
+
+
+def console_bench_section(root: Path) -> Section:
+    """``benchmarks/live.py --console-clients 10 --record``: the mill's lag without and with the console's clients."""
+
+    def render() -> str:
+        doc = read_measurement(root, "live-console")
+        f, c = doc["figures"], doc["figures"]["console"]
+        lag = lambda d: f"{d['p50']:.2f} / {d['p99']:.2f} / {d['max']:.1f}"
+        cpu = c["mill_process_cpu"]
+        rows = [
+            ["no console client", lag(c["lag_ms_none"]), f"{cpu['none']:.3f}", "—", "—"],
+            [
+                f"{c['clients']} clients, {c['stalled_clients']} of them stalled",
+                lag(c["lag_ms_clients"]),
+                f"{cpu['clients']:.3f}",
+                ", ".join(f"{v:g}" for v in c["reader_frames_per_s"]),
+                ", ".join(str(v) for v in c["stalled_dropped_frames"]),
+            ],
+        ]
+        headers = ["phase", "lag p50 / p99 / max (ms)", "CPU of the mill's process (cores)"]
+        headers += ["frames/s of the slowest reader", "frames the stalled one lost"]
+        paired = c["paired_p99_ratios"]
+        load = f["load_average_1min"]
+        return (
+            table(headers, rows)
+            + f"\n\nlag p99 with the clients / without: **{c['lag_p99_ratio']:.3f}** over all phases, "
+            + f"median {float(np.median(paired)):.3f} of the rounds' ratios ({', '.join(f'{r:g}' for r in paired)}); "
+            + "bar: at most 1.2. "
+            + f"{c['rounds']} rounds of {c['phase_s']:g} s each way, {c['frame_rate_hz']:g} frames/s per browser, "
+            + f"telemetry at {f['telemetry_rate_hz']:g} Hz; the clients' own process used "
+            + f"{c['client_process_cpu']:.3f} cores. The bare peer's p99 over the run: "
+            + f"{f['bare_pacer_lag_ms']['p99']:.2f} ms; load average {load['start']:.1f} at the start, "
+            + f"{load['end']:.1f} at the end (other work on this 2-core machine).\n\n"
+            + provenance(doc)
+        )
+
+    return Section("bench:live-console", render)
+
+
+def live_bench_section(root: Path) -> Section:
+    """``benchmarks/live.py --record``: the live mill's lag, drops and loss beside a bare pacer in the same run."""
+
+    def render() -> str:
+        doc = read_measurement(root, "live")
+        f = doc["figures"]
+        lag, bare = f["lag_ms"], f["bare_pacer_lag_ms"]
+        steal = "—" if f["steal_fraction"] is None else f"{100 * f['steal_fraction']:.0f} %"
+        loss = f["subscriber_loss_fraction"]
+        rows = [
+            [
+                f"live mill, {f['loopers']} loopers + stands at {f['telemetry_rate_hz']:g} Hz, {f['seconds']:.0f} s",
+                f"{lag['p50']:.2f} / {lag['p99']:.2f} / {lag['max']:.1f}",
+                f"{f['blocks_over_10ms']} of {f['blocks']}",
+                f"{f['dropped']} of {f['published'] + f['dropped']}",
+                "—" if loss is None else f"{100 * loss:.3f} %",
+            ],
+            [
+                "bare pacer (sleeps to the same deadlines)",
+                f"{bare['p50']:.2f} / {bare['p99']:.2f} / {bare['max']:.1f}",
+                f"{bare['blocks_over_10ms']}",
+                "—",
+                "—",
+            ],
+        ]
+        headers = ["process", "lag p50 / p99 / max (ms)", "blocks over 10 ms", "samples dropped", "subscriber loss"]
+        load = f["load_average_1min"]
+        return (
+            table(headers, rows)
+            + f"\n\nHypervisor steal {steal} of the CPUs' time; load average {load['start']:.1f} at the start, "
+            + f"{load['end']:.1f} at the end.\n\n"
+            + provenance(doc)
+        )
+
+    return Section("bench:live", render)
+
+
+def plant_design_bench_section(root: Path) -> Section:
+    """``benchmarks/plant_design.py --record``: synthesis times against the isolated designs, the live mill's lag
+    while a plant-wide coil is designed."""
+
+    def render() -> str:
+        doc = read_measurement(root, "plant_design")
+        f = doc["figures"]
+        rows = [
+            [
+                key.split("/")[0],
+                f"`plant-{key.split('/')[1]}`",
+                f"{v['plant_s']:g} s",
+                f"{v['isolated_six_s']:g} s",
+                f"{v['ratio']:g}×",
+            ]
+            for key, v in f["synthesis"].items()
+        ]
+        synthesis = table(["schedule", "design", "plant-wide, 43 states", "six isolated, 7 states", "ratio"], rows)
+        rows = []
+        for niceness in sorted({run["niceness"] for run in f["live"]}):
+            runs = [run for run in f["live"] if run["niceness"] == niceness]
+            design_s = ", ".join(f"{run['design_and_switch_s']:g}" for run in runs)
+            rows.append([f"niceness {niceness}, while it designs ({design_s} s)", _lag_cells(runs, "during_design")])
+            rows.append([f"niceness {niceness}, as many blocks just before", _lag_cells(runs, "before")])
+        stall = table(["design process", "pacing lag (ms): p99 of each run; max of all; blocks"], rows)
+        return synthesis + "\n\n" + stall + "\n\n" + provenance(doc)
+
+    return Section("bench:plant-design", render)
+
+
+def _lag_cells(runs: list[dict], window: str) -> str:
+    """The p99 of each run, the largest lag of all, and the blocks over 10 ms of all, in one cell."""
+    p99 = ", ".join(f"{run[window]['p99_ms']:g}" for run in runs)
+    over, blocks = (sum(run[window][k] for run in runs) for k in ("blocks_over_10ms", "blocks"))
+    return f"p99 {p99}; max {max(run[window]['max_ms'] for run in runs):g}; {over} of {blocks} over 10 ms"
