@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from millsim.control.base import CONTROLLERS, PAPER_C, PAPER_H
+from millsim.control.base import LOOPER_CONTROLLERS, PAPER_C, PAPER_H
 from services.cli import main
 from tests.conftest import SCHEDULES
 
@@ -42,7 +42,7 @@ def _sweep_peak(A, B, C):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", CONTROLLERS)
+@pytest.mark.parametrize("name", LOOPER_CONTROLLERS)
 def test_synth_reports_the_same_figures_for_every_controller(capsys, model, name):
     r = _json(capsys, "synth", PAPER, "--looper", "4", "--controller", name, "--json")
     K = np.array(r["K"])

@@ -202,7 +202,8 @@ DESIGNERS: Mapping[str, Designer] = MappingProxyType(
 # together on the coupled mill; the looper designers above each see one looper's isolated model
 PLANT_PREFIX = "plant-"
 PLANT_WIDE = tuple(PLANT_PREFIX + family for family in ("hinf", "ismc-hinf", "h2hinf", "ismc-h2hinf"))
-CONTROLLERS = (*DESIGNERS, *PLANT_WIDE)
+LOOPER_CONTROLLERS = tuple(DESIGNERS)  # the names one looper's isolated model designs
+CONTROLLERS = (*LOOPER_CONTROLLERS, *PLANT_WIDE)
 # the designs with the integral sliding-mode term, the only ones rho and epsilon act in
 SLIDING_CONTROLLERS = frozenset({"ismc-hinf", "ismc-h2hinf", "plant-ismc-hinf", "plant-ismc-h2hinf"})
 

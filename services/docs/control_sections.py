@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from millsim.control.base import CONTROLLERS, PAPER_C, PAPER_H, ControllerOptions
+from millsim.control.base import LOOPER_CONTROLLERS, PAPER_C, PAPER_H, ControllerOptions
 from millsim.control.norms import frequency_response
 from millsim.errors import MillsimError
 from services.analysis import linear_model_report, synthesis_report
@@ -73,7 +73,7 @@ def synth_controllers_section(schedules: Path) -> Section:
 
     def render() -> str:
         rows = []
-        for name in CONTROLLERS:
+        for name in LOOPER_CONTROLLERS:
             r = paper_synthesis(schedules, name)
             real = _poles_real(r)
             rows.append(
