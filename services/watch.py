@@ -11,6 +11,7 @@ from typing import Any
 from services.bus import keys
 
 REFRESH_HZ = 4
+PIPE_WIDTH = 120  # columns of the table when the output is not a terminal
 
 
 @dataclass
@@ -46,7 +47,7 @@ def render(view: MillView, waited_s: float):
     t = max((p.get("t", 0.0) for p in loopers.values()), default=None)
     table = Table(title=f"mill {view.mill}" + ("" if t is None else f", t = {t:.2f} s"), title_justify="left")
     for header in ("looper", "controller", "θ deg", "θ_r deg", "σ MPa", "σ_r MPa", "torque kN·m", "seq"):
-        table.add_column(header, justify="right")
+        table.add_column(header, justify="right", no_wrap=True)  # a name like plant-ismc-h2hinf stays whole
     for n, p in sorted(loopers.items()):
         table.add_row(
             str(n),
@@ -67,9 +68,18 @@ def render(view: MillView, waited_s: float):
     return Group(*parts)
 
 
+def _console():
+    """The terminal, or for a pipe a console wide enough for the whole table (rich would give a pipe 80
+    columns and cut the controller names and figures short)."""
+    import sys
+
+    from rich.console import Console
+
+    return Console() if sys.stdout.isatty() else Console(width=PIPE_WIDTH)
+
+
 def watch(connect: list[str], mill: str, seconds: float | None = None) -> MillView:
     """Show the mill until Ctrl-C (or for ``seconds``); returns what it saw last."""
-    from rich.console import Console
     from rich.live import Live
 
     from services.bus.zenoh_bus import subscription
@@ -78,7 +88,7 @@ def watch(connect: list[str], mill: str, seconds: float | None = None) -> MillVi
     started = time.monotonic()
     with (
         subscription(keys.everything(mill), view.on_message, connect),
-        Live(render(view, 0.0), console=Console(), refresh_per_second=REFRESH_HZ) as live,
+        Live(render(view, 0.0), console=_console(), refresh_per_second=REFRESH_HZ) as live,
     ):
         while seconds is None or time.monotonic() - started < seconds:
             time.sleep(1.0 / REFRESH_HZ)

@@ -143,7 +143,7 @@ def test_the_designs_made_before_the_runs_are_the_ones_the_runs_use(suite_dir, m
     tasks = [task for case in cases for task in design_tasks(case).values()]
     assert [t.options.h2_weight_p for t in tasks] == [10.0, 30.0]
     used = []
-    monkeypatch.setattr(worker, "design_looper", lambda p, number, name, options: used.append(options))
+    monkeypatch.setattr(worker, "design_looper", lambda p, number, name, options, cascade: used.append(options))
     for case, task in zip(cases, tasks):
         assert worker.design_task(task).error == ""
         assert used[-1] == scenario_options(case.scenario, case.options)
