@@ -28,11 +28,13 @@ def engine_section(root: Path) -> Section:
             for key in f
             if key.startswith("rtf_batch_100_record_every_")
         ]
+        peers = {
+            "rtf_batch_100_blocks_kept": "keeping every Block",
+            "rtf_batch_100_own_plants": "each member on its own perturbed plant",
+            "rtf_batch_100_delay_1": "with one period of computation delay",
+        }
+        rows += [[f"batch of {sizes[-1]} {what} (`{key}`)", f"{f[key]:g}×"] for key, what in peers.items() if key in f]
         rows += [
-            [
-                f"batch of {sizes[-1]} keeping every Block (`rtf_batch_100_blocks_kept`)",
-                f"{f['rtf_batch_100_blocks_kept']:g}×",
-            ],
             [
                 "outside the clock: disturbance tables (µs per period), compile or cache load (s)",
                 f"{f['outside_the_clock']['disturbance_table_us_per_period']:g} µs, "
