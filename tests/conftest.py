@@ -5,6 +5,11 @@ import tempfile
 from pathlib import Path
 
 import pytest
+from hypothesis import settings
+
+# property tests are derandomized (the same examples every run, so a failure reproduces) and keep no database
+settings.register_profile("millsim", derandomize=True, database=None, print_blob=True)
+settings.load_profile("millsim")
 
 # a cold, private design cache per test session: tests see what a fresh machine sees
 os.environ["MILLSIM_CACHE_DIR"] = tempfile.mkdtemp(prefix="millsim-test-cache-")
