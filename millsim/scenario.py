@@ -8,14 +8,30 @@ faults. Noise is seeded per channel from the scenario seed, so a run is reproduc
 from pathlib import Path
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    ConfigDict,
+    Discriminator,
+    Field,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 
+from millsim import fields
+from millsim.control.base import check_controller_name
 from millsim.documents import read_yaml
-from millsim.errors import ScenarioError
+from millsim.errors import MillsimError, ScenarioError, shown
+from millsim.fields import AngleDeg, Bool, DurationS, LooperKey, LooperNumber, Seed, TensionMpa, Text, TimeS, bounds
 from millsim.schedule import load_schedule
 from millsim.validation import describe_validation_error
 
-Positive = Annotated[float, Field(gt=0)]
+# a disturbance's size in its channel's unit (kN*m, cm/s, mm, MPa): finite, and far beyond any real one
+Amplitude = Annotated[float, bounds(-1e4, 1e4)]
+RateHz = Annotated[float, bounds(0.0, 1e4, "rad/s")]
+PeriodS = Annotated[float, bounds(1e-4, 1e4, "s")]
+ScheduleRef = Annotated[str, Field(strict=True, min_length=1, max_length=256)]
 
 LOOPER_CHANNELS = ("w_omega_knm", "w_xi_cm_s", "e_t_knm")
 STAND_CHANNELS = ("e_v_cm_s", "exit_thickness_mm", "deformation_resistance_mpa")
@@ -25,25 +41,37 @@ class _Model(BaseModel):
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
 
 
+def _controller_name(name: str) -> str:
+    """A name of the controller registry (``millsim.control.base.check_controller_name``), as a field error."""
+    try:
+        return check_controller_name(name)
+    except MillsimError as exc:
+        raise ValueError(str(exc).removeprefix("controller: ")) from None
+
+
+ControllerName = Annotated[fields.ControllerText, AfterValidator(_controller_name)]
+PoleS = Annotated[float, bounds(-1e5, 0.0, "1/s")]
+
+
 class Constant(_Model):
     kind: Literal["constant"]
-    value: float
+    value: Amplitude
 
 
 class Sine(_Model):
     kind: Literal["sine"]
-    amplitude: float
-    frequency_rad_s: float
-    phase_rad: float = 0.0
+    amplitude: Amplitude
+    frequency_rad_s: RateHz
+    phase_rad: Annotated[float, bounds(-100.0, 100.0)] = 0.0
 
 
 class Noise(_Model):
     """Band-limited white noise: uniform in [low, high], held for ``sample_period_s``."""
 
     kind: Literal["noise"]
-    low: float
-    high: float
-    sample_period_s: Positive = 0.01
+    low: Amplitude
+    high: Amplitude
+    sample_period_s: PeriodS = 0.01
 
     @model_validator(mode="after")
     def _ordered(self):
@@ -56,16 +84,16 @@ class Ramp(_Model):
     """Linear change at ``rate_per_s`` for ``duration_s``, then held (an AGC gauge correction)."""
 
     kind: Literal["ramp"]
-    rate_per_s: float
-    duration_s: Positive
+    rate_per_s: Amplitude
+    duration_s: DurationS
 
 
 class Eccentricity(_Model):
     """A sine at the stand's work-roll rotation frequency V_R / (2 pi R_w), times ``harmonic``."""
 
     kind: Literal["eccentricity"]
-    amplitude: float
-    harmonic: Positive = 1.0
+    amplitude: Amplitude
+    harmonic: Annotated[float, bounds(0.0, 100.0, above=True)] = 1.0
 
 
 class SkidMarks(_Model):
@@ -73,9 +101,9 @@ class SkidMarks(_Model):
     sees them later by the strip's travel time from F1."""
 
     kind: Literal["skid-marks"]
-    amplitude: float
-    period_s: Positive
-    width_s: Positive
+    amplitude: Amplitude
+    period_s: PeriodS
+    width_s: PeriodS
 
 
 Signal = Annotated[Constant | Sine | Noise | Ramp | Eccentricity | SkidMarks, Field(discriminator="kind")]
@@ -85,9 +113,9 @@ class Disturbance(_Model):
     channel: Literal[
         "w_omega_knm", "w_xi_cm_s", "e_t_knm", "e_v_cm_s", "exit_thickness_mm", "deformation_resistance_mpa"
     ]
-    loopers: Literal["all"] | list[int] | None = None
-    stands: Literal["all"] | list[str] | None = None
-    start_s: float = Field(0.0, ge=0)
+    loopers: Literal["all"] | Annotated[list[LooperNumber], Field(max_length=fields.MAX_LOOPER)] | None = None
+    stands: Literal["all"] | Annotated[list[fields.Name], Field(max_length=fields.MAX_STANDS)] | None = None
+    start_s: TimeS = 0.0
     signal: Signal
 
     @model_validator(mode="after")
@@ -101,43 +129,43 @@ class Disturbance(_Model):
 
 class SetpointEvent(_Model):
     kind: Literal["setpoint"]
-    time_s: float = Field(ge=0)
-    looper: int
-    theta_deg: float | None = None
-    sigma_mpa: float | None = None
+    time_s: TimeS
+    looper: LooperNumber
+    theta_deg: AngleDeg | None = None
+    sigma_mpa: TensionMpa | None = None
 
 
 class ControllerEvent(_Model):
     kind: Literal["controller"]
-    time_s: float = Field(ge=0)
-    looper: int
-    controller: str
+    time_s: TimeS
+    looper: LooperNumber
+    controller: ControllerName
 
 
 class AngleSensorLoss(_Model):
     kind: Literal["angle-sensor-loss"]
-    time_s: float = Field(ge=0)
-    looper: int
+    time_s: TimeS
+    looper: LooperNumber
 
 
 class TensionMeterBias(_Model):
     kind: Literal["tension-meter-bias"]
-    time_s: float = Field(ge=0)
-    looper: int
-    bias_mpa: float
+    time_s: TimeS
+    looper: LooperNumber
+    bias_mpa: Annotated[float, bounds(-100.0, 100.0, "MPa")]
 
 
 class AsrSaturation(_Model):
     kind: Literal["asr-saturation"]
-    time_s: float = Field(ge=0)
-    looper: int
-    speed_correction_limit_m_s: float = Field(ge=0)
+    time_s: TimeS
+    looper: LooperNumber
+    speed_correction_limit_m_s: Annotated[float, bounds(0.0, 50.0, "m/s")]
 
 
 class CascadeEvent(_Model):
     kind: Literal["speed-cascade"]
-    time_s: float = Field(ge=0)
-    enabled: bool
+    time_s: TimeS
+    enabled: Bool
 
 
 class CoilChange(_Model):
@@ -145,8 +173,8 @@ class CoilChange(_Model):
     restarted at that schedule's trim with its controllers designed anew from the controller set."""
 
     kind: Literal["coil-change"]
-    time_s: float = Field(ge=0)
-    schedule: str
+    time_s: TimeS
+    schedule: ScheduleRef
 
 
 Event = Annotated[
@@ -158,15 +186,20 @@ Event = Annotated[
 class ControllerSet(_Model):
     """One controller per looper: ``default`` for all, ``loopers`` overrides some by number."""
 
-    label: str
-    default: str
-    loopers: dict[int, str] = {}
+    label: Annotated[str, Field(strict=True, min_length=1, max_length=64)]
+    default: ControllerName
+    loopers: Annotated[dict[LooperKey, ControllerName], Field(max_length=fields.MAX_LOOPER)] = {}
 
     def for_looper(self, number: int) -> str:
         return self.loopers.get(number, self.default)
 
 
-NonNegative = Annotated[float, Field(ge=0)]
+# a controller name for every looper, or a set; the discriminator keeps a refusal to the one that was meant
+ControllerEntry = Annotated[
+    Annotated[ControllerName, fields.union_tag("name")] | Annotated[ControllerSet, fields.union_tag("set")],
+    Discriminator(lambda entry: "<name>" if isinstance(entry, str) else "<set>"),
+]
+Weight = Annotated[float, bounds(0.0, 1e6)]
 
 
 class DesignOptions(_Model):
@@ -174,13 +207,13 @@ class DesignOptions(_Model):
     in ``millsim.control.base.ControllerOptions``, where their units and defaults are documented); a field
     left out keeps its default."""
 
-    h2_weight_q: NonNegative | None = None
-    h2_weight_theta: NonNegative | None = None
-    h2_weight_p: NonNegative | None = None
-    h2_weight_sigma: NonNegative | None = None
-    h2_input_weight: NonNegative | None = None
-    gamma_max_factor: Annotated[float, Field(gt=1)] | None = None
-    pole_band_per_s: tuple[float, float] | None = None
+    h2_weight_q: Weight | None = None
+    h2_weight_theta: Weight | None = None
+    h2_weight_p: Weight | None = None
+    h2_weight_sigma: Weight | None = None
+    h2_input_weight: Weight | None = None
+    gamma_max_factor: Annotated[float, bounds(1.0, 100.0, above=True)] | None = None
+    pole_band_per_s: tuple[PoleS, PoleS] | None = None
 
     @field_validator("pole_band_per_s")
     @classmethod
@@ -195,21 +228,21 @@ class DesignOptions(_Model):
 
 
 class Scenario(_Model):
-    name: str
-    description: str = ""
-    schedule: str
-    looper: int | None = None  # the paper's isolated single-looper plant around this looper
-    duration_s: Positive
-    control_period_s: Positive = 0.001
-    substeps: int = Field(1, ge=1, le=100)
-    record_every: int = Field(1, ge=1)
-    seed: int = 0
-    seeds: list[int] | None = None
-    speed_cascade: bool = False
-    kpi_window_start_s: float | None = Field(None, ge=0)
-    controllers: list[str | ControllerSet] = Field(min_length=1)
-    disturbances: list[Disturbance] = []
-    events: list[Event] = []
+    name: fields.Name
+    description: Text = ""
+    schedule: ScheduleRef
+    looper: LooperNumber | None = None  # the paper's isolated single-looper plant around this looper
+    duration_s: DurationS
+    control_period_s: Annotated[float, bounds(1e-4, 0.1, "s")] = 0.001
+    substeps: Annotated[int, fields.whole(1, 100)] = 1
+    record_every: Annotated[int, fields.whole(1, 100_000)] = 1
+    seed: Seed = 0
+    seeds: Annotated[list[Seed], Field(min_length=1, max_length=1000)] | None = None
+    speed_cascade: Bool = False
+    kpi_window_start_s: TimeS | None = None
+    controllers: Annotated[list[ControllerEntry], Field(min_length=1, max_length=32)]
+    disturbances: Annotated[list[Disturbance], Field(max_length=100)] = []
+    events: Annotated[list[Event], Field(max_length=1000)] = []
     design: DesignOptions = DesignOptions()
 
     @model_validator(mode="after")
@@ -270,4 +303,6 @@ def resolve_schedule_path(scenario: Scenario, scenario_path: Path | None, schedu
     for c in candidates:
         if c.is_file():
             return c
-    raise ScenarioError(f"schedule: '{scenario.schedule}' not found next to the scenario or in the schedules folder")
+    raise ScenarioError(
+        f"schedule: {shown(scenario.schedule)} not found next to the scenario or in the schedules folder"
+    )

@@ -14,17 +14,18 @@ from typing import Annotated, Any
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
+from millsim import fields
 from millsim.documents import read_yaml
 from millsim.errors import ScheduleError
+from millsim.fields import AngleDeg, TensionMpa, Text, bounds
 from millsim.params import LooperParams, MillParams, StandParams, StripParams
 from millsim.physics.flow_stress import pass_resistance_pa
 from millsim.physics.looper import roll_lift_m
 from millsim.units import DEG, MM, MPA
 from millsim.validation import describe_validation_error
 
-Positive = Annotated[float, Field(gt=0)]
-NonNegative = Annotated[float, Field(ge=0)]
 MAX_REDUCTION = 0.60
+MAX_STANDS = fields.MAX_STANDS
 
 
 class _Model(BaseModel):
@@ -32,20 +33,20 @@ class _Model(BaseModel):
 
 
 class Strip(_Model):
-    entry_thickness_mm: Positive
-    width_mm: Positive
-    youngs_modulus_mpa: Positive
-    density_kg_m3: Positive
+    entry_thickness_mm: Annotated[float, bounds(5.0, 100.0, "transfer bar gauge, mm")]
+    width_mm: Annotated[float, bounds(500.0, 2500.0, "strip width, mm")]
+    youngs_modulus_mpa: Annotated[float, bounds(1e3, 3e5, "Young's modulus at rolling temperature, MPa")]
+    density_kg_m3: Annotated[float, bounds(1000.0, 20000.0, "kg/m3")]
 
 
 class Stand(_Model):
-    name: str
-    exit_thickness_mm: Positive
-    work_roll_radius_m: Positive
-    deformation_resistance_mpa: Positive | None = None
-    temperature_c: Annotated[float, Field(gt=600, lt=1300)] | None = None
-    asr_time_constant_s: Positive = 0.04
-    max_roll_speed_m_s: Positive = 25.0
+    name: Annotated[str, fields.plain(16)]
+    exit_thickness_mm: Annotated[float, bounds(0.5, 100.0, "exit gauge, mm")]
+    work_roll_radius_m: Annotated[float, bounds(0.1, 1.0, "work-roll radius, m")]
+    deformation_resistance_mpa: Annotated[float, bounds(10.0, 2000.0, "K, MPa")] | None = None
+    temperature_c: Annotated[float, bounds(600.0, 1300.0, "deg C", above=True, below=True)] | None = None
+    asr_time_constant_s: Annotated[float, bounds(1e-3, 5.0, "speed regulator time constant, s")] = 0.04
+    max_roll_speed_m_s: Annotated[float, bounds(0.1, 50.0, "roll peripheral speed limit, m/s")] = 25.0
 
     @model_validator(mode="after")
     def _one_resistance_source(self):
@@ -55,46 +56,55 @@ class Stand(_Model):
 
 
 class Looper(_Model):
-    arm_length_m: Positive
-    roll_radius_m: Positive
-    pivot_depth_m: Positive
-    upstream_distance_m: Positive
-    downstream_distance_m: Positive
-    mass_kg: Positive
-    cog_distance_m: NonNegative
-    inertia_kg_m2: Positive
-    atr_time_constant_s: Positive = 0.01
-    theta_ref_deg: float
-    sigma_ref_mpa: Positive
-    theta_min_deg: float = 5.0
-    theta_max_deg: float = 45.0
+    arm_length_m: Annotated[float, bounds(0.05, 5.0, "R_l, m")]
+    roll_radius_m: Annotated[float, bounds(0.01, 1.0, "R_r, m")]
+    pivot_depth_m: Annotated[float, bounds(0.0, 3.0, "H_1: pass line to pivot, m", above=True)]
+    upstream_distance_m: Annotated[float, bounds(0.1, 20.0, "L_1: upstream stand to pivot, m")]
+    downstream_distance_m: Annotated[float, bounds(0.1, 20.0, "L_4: pivot to downstream stand, m")]
+    mass_kg: Annotated[float, bounds(1.0, 1e5, "M_L, kg")]
+    cog_distance_m: Annotated[float, bounds(0.0, 5.0, "R_G, m")]
+    inertia_kg_m2: Annotated[float, bounds(0.1, 1e5, "J, kg m2")]
+    atr_time_constant_s: Annotated[float, bounds(1e-3, 5.0, "torque regulator time constant, s")] = 0.01
+    theta_ref_deg: AngleDeg
+    sigma_ref_mpa: TensionMpa
+    theta_min_deg: AngleDeg = 5.0
+    theta_max_deg: AngleDeg = 45.0
 
 
 class PaperOperatingPoint(_Model):
     """The operating values Table 2 prints, at which the paper linearises (they are not an equilibrium)."""
 
-    looper: int
-    upstream_roll_speed_m_s: Positive
-    downstream_roll_speed_m_s: Positive
+    looper: fields.LooperNumber
+    upstream_roll_speed_m_s: Annotated[float, bounds(0.0, 50.0, above=True)]
+    downstream_roll_speed_m_s: Annotated[float, bounds(0.0, 50.0, above=True)]
 
 
 class Schedule(_Model):
-    name: str
-    description: str = ""
-    sources: dict[str, str] = {}
+    name: fields.Name
+    description: Text = ""
+    sources: Annotated[dict[fields.Name, Text], Field(max_length=64)] = {}
     strip: Strip
-    exit_speed_m_s: Positive
-    entry_tension_mpa: NonNegative = 0.0
-    exit_tension_mpa: NonNegative = 0.0
-    stands: list[Stand] = Field(min_length=2)
-    loopers: list[Looper]
+    exit_speed_m_s: Annotated[float, bounds(0.1, 30.0, "strip speed leaving the last stand, m/s")]
+    entry_tension_mpa: Annotated[float, bounds(0.0, 100.0)] = 0.0
+    exit_tension_mpa: Annotated[float, bounds(0.0, 100.0)] = 0.0
+    stands: list[Stand] = Field(min_length=2, max_length=MAX_STANDS)
+    loopers: list[Looper] = Field(max_length=MAX_STANDS - 1)
     paper_operating_point: PaperOperatingPoint | None = None
 
     @model_validator(mode="after")
     def _consistent(self):
+        _check_stand_names(self)
         _check_gauges(self)
         _check_loopers(self)
         return self
+
+
+def _check_stand_names(s: Schedule) -> None:
+    seen: set[str] = set()
+    for stand in s.stands:
+        if stand.name in seen:
+            raise ValueError(f"stand {stand.name}: name is used by another stand; stand names are unique")
+        seen.add(stand.name)
 
 
 def _check_gauges(s: Schedule) -> None:

@@ -1,15 +1,55 @@
-"""Looper setpoint changes, checked the same way whichever path they came by (scenario, REST, Zenoh)."""
+"""Looper setpoint changes, checked the same way whichever path they came by (scenario, REST, Zenoh).
+
+A request (``SetpointRequest``) is first checked for its shape and the ranges any looper has; then
+``apply_setpoint`` checks it against the looper it is for (its angle range, its roll above the pass line,
+a tension its downstream stand can take) and that the mill still trims.
+
+>>> parse_setpoint({"theta_deg": True})
+Traceback (most recent call last):
+...
+millsim.errors.SetpointError: theta_deg: Input should be a valid number
+"""
 
 import math
+from typing import Any
+
+from pydantic import BaseModel, ConfigDict, ValidationError, model_validator
 
 from millsim.errors import MillsimError, SetpointError
+from millsim.fields import AngleDeg, TensionMpa
 from millsim.params import MillParams
 from millsim.physics.looper import roll_lift_m
 from millsim.physics.trim import trim_mill
 from millsim.units import DEG, MPA
+from millsim.validation import describe_validation_error
 
 # tension stays below this fraction of the downstream stand's deformation resistance
 MAX_TENSION_FRACTION = 0.3
+
+
+class SetpointRequest(BaseModel):
+    """New references of one looper: either or both."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
+
+    theta_deg: AngleDeg | None = None
+    sigma_mpa: TensionMpa | None = None
+
+    @model_validator(mode="after")
+    def _one_given(self):
+        if self.theta_deg is None and self.sigma_mpa is None:
+            raise ValueError("give theta_deg, sigma_mpa or both")
+        return self
+
+
+def parse_setpoint(doc: Any) -> SetpointRequest:
+    """Validate a setpoint document (a dict from JSON) or raise a one-line SetpointError naming the field."""
+    if not isinstance(doc, dict):
+        raise SetpointError("setpoint: expected a JSON object")
+    try:
+        return SetpointRequest.model_validate(doc)
+    except ValidationError as exc:
+        raise SetpointError(describe_validation_error(exc)) from None
 
 
 def apply_setpoint(

@@ -58,7 +58,7 @@ CASES = {
     "reduction above 60 %": (_big_reduction, ["stand F1", "exit_thickness_mm", "60 %"]),
     "looper cannot touch the strip": (_unreachable_looper, ["looper 3", "cannot touch the strip"]),
     "non-finite number": (_nan_field, ["stand F2", "work_roll_radius_m", "finite"]),
-    "negative field": (_negative_field, ["looper 5", "inertia_kg_m2", "greater than 0"]),
+    "negative field": (_negative_field, ["looper 5", "inertia_kg_m2", "greater than or equal to 0.1"]),
     "mass flow cannot balance": (_no_balance, ["stand F6", "max_roll_speed_m_s"]),
     "setpoint outside angle range": (_angle_out_of_range, ["looper 2", "theta_ref_deg", "angle range"]),
 }

@@ -24,7 +24,7 @@ from types import MappingProxyType
 import numpy as np
 
 from millsim.control.pid import PID_SCHEMES, tune_pid
-from millsim.errors import SynthesisError
+from millsim.errors import SynthesisError, shown
 from millsim.physics.linearize import LinearModel
 
 # the weights under eq (24); H has 9 rows (the paper prints 8, see paper-notes)
@@ -189,7 +189,7 @@ CONTROLLERS = tuple(DESIGNERS)
 
 def check_controller_name(name: str) -> str:
     if name not in DESIGNERS:
-        raise SynthesisError(f"controller: unknown name '{name}'; expected one of {', '.join(CONTROLLERS)}")
+        raise SynthesisError(f"controller: unknown name {shown(name)}; expected one of {', '.join(CONTROLLERS)}")
     return name
 
 
