@@ -10,7 +10,7 @@ from millsim.params import entry_thickness_per_stand
 from millsim.physics.linearize import looper_model, mill_model
 from millsim.physics.trim import isolated_looper, printed_operating_point, trim_mill
 from millsim.runner import compare_controllers
-from millsim.scenario import load_coil_schedules, load_scenario, resolve_schedule_path
+from millsim.scenario import load_coil_schedules, load_scenario, parse_scenario, resolve_schedule_path
 from millsim.schedule import Schedule, load_schedule, to_params
 from millsim.units import DEG, KNM, MM, MPA
 
@@ -62,7 +62,7 @@ def simulate_report(scenario_path, controllers: list[str] | None = None):
     path = Path(scenario_path)
     scenario = load_scenario(path)
     if controllers:
-        scenario = scenario.model_copy(update={"controllers": list(controllers)})
+        scenario = parse_scenario({**scenario.model_dump(mode="json"), "controllers": list(controllers)})
     schedule = load_schedule(resolve_schedule_path(scenario, path))
     report = compare_controllers(
         scenario, schedule, keep_results=True, coil_schedules=load_coil_schedules(scenario, path)

@@ -14,17 +14,19 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 
 from millsim.errors import MillsimError
+from millsim.validation import error_reason, location_text
 from services.api.routes import mill, runs, schedules
 from services.live.mill import MillBusy
 from services.runs.queue import QueueFull, UnknownRun
 from services.runtime import Runtime
-from services.schedule_store import UnknownSchedule
+from services.schedule_store import ScheduleNameTaken, UnknownSchedule
 from services.settings import Settings
 
 STATUS_OF = (
     (UnknownRun, status.HTTP_404_NOT_FOUND),
     (UnknownSchedule, status.HTTP_404_NOT_FOUND),
     (MillBusy, status.HTTP_409_CONFLICT),
+    (ScheduleNameTaken, status.HTTP_409_CONFLICT),
     (QueueFull, status.HTTP_503_SERVICE_UNAVAILABLE),
 )
 
@@ -65,15 +67,13 @@ async def _millsim_error(request: Request, exc: MillsimError) -> JSONResponse:
 
 
 def one_line(errors) -> str:
-    """The first pydantic error of a request as ``field.path: reason``."""
+    """The first pydantic error of a request as ``field.path: reason`` (``millsim.validation``'s wording)."""
     err = errors[0]
-    loc = [str(x) for x in err.get("loc", ())]
+    loc = list(err.get("loc", ()))
     if loc and loc[0] in ("body", "path", "query", "header") and len(loc) > 1:
         loc = loc[1:]
     more = len(errors) - 1
-    return f"{'.'.join(loc) or 'body'}: {err['msg'].removeprefix('Value error, ')}" + (
-        f" (and {more} more)" if more else ""
-    )
+    return f"{location_text(loc) or 'body'}: {error_reason(err)}" + (f" (and {more} more)" if more else "")
 
 
 async def _validation_error(request: Request, exc: RequestValidationError) -> JSONResponse:

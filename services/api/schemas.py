@@ -1,12 +1,17 @@
 """Request and response models of the REST API, one family per resource; units in field names."""
 
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from millsim import fields
 from millsim.control.base import CONTROLLERS
+from millsim.fields import LooperKey, Seed, bounds
+from millsim.setpoint import SetpointRequest
+from services.schedule_store import SCHEDULE_ID
 
 ControllerName = Literal[CONTROLLERS]  # type: ignore[valid-type]
+ScheduleId = Annotated[str, Field(strict=True, pattern=SCHEDULE_ID.pattern)]
 
 
 class _Request(BaseModel):
@@ -38,17 +43,9 @@ class ScheduleDetail(SchedulePublic):
 # --- the live mill ---------------------------------------------------------------------------------------
 
 
-class SetpointUpdate(_Request):
-    """New references of one looper; either or both."""
-
-    theta_deg: float | None = Field(None, description="angle reference, deg")
-    sigma_mpa: float | None = Field(None, description="tension reference, MPa")
-
-    @model_validator(mode="after")
-    def _one_given(self):
-        if self.theta_deg is None and self.sigma_mpa is None:
-            raise ValueError("give theta_deg, sigma_mpa or both")
-        return self
+class SetpointUpdate(SetpointRequest):
+    """New references of one looper, either or both: ``millsim.setpoint.SetpointRequest``, as a Zenoh put is
+    checked; the looper's own angle range and tension limit are checked by the mill (422)."""
 
 
 class SetpointPublic(BaseModel):
@@ -69,18 +66,31 @@ class ControllerAccepted(BaseModel):
 
 
 class CoilChange(_Request):
-    """A coil change: a stored schedule (or one inline) and the looper controllers to synthesise for it."""
+    """A coil change: a stored schedule by id or name (or one inline) and the looper controllers for it."""
 
-    schedule_id: str | None = Field(None, description="id from POST /schedules, or a file name in schedules/")
+    schedule_id: ScheduleId | None = Field(None, description="id from POST /schedules (16 hex digits)")
+    schedule_name: fields.Name | None = Field(None, description="name of a stored schedule or of a file in schedules/")
     schedule: dict[str, Any] | None = Field(None, description="an inline schedule document")
     controller: ControllerName = "ismc-hinf"
-    loopers: dict[int, ControllerName] = Field(default_factory=dict, description="controller overrides by looper")
+    loopers: Annotated[dict[LooperKey, ControllerName], Field(max_length=fields.MAX_LOOPER)] = Field(
+        default_factory=dict, description="controller overrides by looper"
+    )
 
     @model_validator(mode="after")
     def _one_schedule(self):
-        if (self.schedule_id is None) == (self.schedule is None):
-            raise ValueError("give exactly one of schedule_id or schedule")
+        if sum(x is not None for x in (self.schedule_id, self.schedule_name, self.schedule)) != 1:
+            raise ValueError("give exactly one of schedule_id, schedule_name or schedule")
         return self
+
+    def schedule_ref(self) -> str | None:
+        return self.schedule_id or self.schedule_name
+
+
+class CoilCancelled(BaseModel):
+    status: Literal["cancelled"]
+    schedule_id: str
+    name: str
+    since_utc: str
 
 
 class CoilAccepted(BaseModel):
@@ -130,9 +140,24 @@ class TelemetryCounters(BaseModel):
     drop_fraction: float
 
 
+class FaultReport(BaseModel):
+    """Why the mill stopped retrying a schedule that kept faulting, and what it did instead."""
+
+    schedule_id: str
+    name: str
+    reason: str
+    faults: int
+    window_s: float
+    action: str = Field(description="'returned to <schedule>' or 'holding'")
+    since_utc: str
+
+
 class MillState(BaseModel):
     mill: str
-    status: Literal["rolling", "synthesizing", "stopped"]
+    status: Literal["rolling", "synthesizing", "faulted", "stopped"] = Field(
+        description="faulted: a schedule faulted too often; the mill returned to the last good one or holds, "
+        "until the next coil change"
+    )
     rolling: bool
     coil: int | None
     t_s: float | None = Field(description="simulated time of the coil, s")
@@ -143,6 +168,7 @@ class MillState(BaseModel):
     overruns: int
     faults: int
     pending: dict[str, Any]
+    fault: FaultReport | None
     telemetry: TelemetryCounters
     archive: dict[str, Any] | None
     last_error: str | None
@@ -156,13 +182,17 @@ class MillState(BaseModel):
 class RunCreate(_Request):
     """A scenario by name (a file of schedules/scenarios/) or inline, run under each of its controller sets."""
 
-    scenario: str | dict[str, Any]
-    schedule: str | None = Field(
-        None, description="stored schedule id or schedules/ file name; default: the scenario's own"
+    scenario: fields.Name | dict[str, Any] = Field(description="a scenario file's name, or a scenario document")
+    schedule: Annotated[str, fields.plain(64)] | None = Field(
+        None, description="stored schedule id or name, or a schedules/ file name; default: the scenario's own"
     )
-    controllers: list[str] | None = Field(None, min_length=1, description="replaces the scenario's controllers")
-    seeds: list[int] | None = Field(None, min_length=1, description="replaces the scenario's seeds")
-    archive_rate_hz: float = Field(100.0, gt=0, le=100000, description="telemetry rate of the run's archive, Hz")
+    controllers: Annotated[list[ControllerName], Field(min_length=1, max_length=32)] | None = Field(
+        None, description="replaces the scenario's controllers"
+    )
+    seeds: Annotated[list[Seed], Field(min_length=1, max_length=1000)] | None = Field(
+        None, description="replaces the scenario's seeds"
+    )
+    archive_rate_hz: Annotated[float, bounds(0.01, 10_000.0, "telemetry rate of the run's archive, Hz")] = 100.0
 
 
 class RunPublic(BaseModel):

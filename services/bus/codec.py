@@ -19,6 +19,10 @@ from typing import Any
 
 import orjson
 
+from millsim.documents import parse_json
+from millsim.errors import SetpointError
+from millsim.setpoint import parse_setpoint
+
 
 def _plain(value: Any) -> Any:
     # numpy scalars and arrays both have tolist(); duck typing keeps numpy out of this module.
@@ -101,27 +105,17 @@ def decode(payload: bytes | bytearray | memoryview | str) -> dict[str, Any]:
     return obj
 
 
-SETPOINT_FIELDS = ("theta_deg", "sigma_mpa")
-
-
 def decode_setpoint(payload: bytes | bytearray | memoryview | str) -> dict[str, float]:
     """Decode a looper setpoint ``{"theta_deg": ..., "sigma_mpa": ...}`` (either or both).
 
-    Only the shape is checked here; admissible ranges belong to the live mill.
+    The document is read by ``millsim.documents.parse_json`` and checked by ``millsim.setpoint.parse_setpoint``,
+    as a REST setpoint is; the looper's own ranges belong to the live mill.
 
     Raises
     ------
-    ValueError
-        If the payload is not a JSON object, has an unknown field, no field, or a non-number.
+    SetpointError
+        One line naming the field: not JSON, an unknown field, no field, a non-number, out of range.
     """
-    obj = decode(payload)
-    unknown = sorted(set(obj) - set(SETPOINT_FIELDS))
-    if unknown:
-        raise ValueError(f"setpoint field {unknown[0]!r} is unknown; expected {SETPOINT_FIELDS}")
-    if not obj:
-        raise ValueError(f"setpoint is empty; expected at least one of {SETPOINT_FIELDS}")
-    for name, value in obj.items():
-        # bool is an int subclass, and true as an angle is a client bug.
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ValueError(f"setpoint field {name!r} = {value!r} is not a number")
-    return {name: float(value) for name, value in obj.items()}
+    data = payload if isinstance(payload, str) else bytes(payload)
+    request = parse_setpoint(parse_json(data, "payload", SetpointError))
+    return request.model_dump(exclude_none=True)

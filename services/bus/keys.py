@@ -41,7 +41,7 @@ EVENT_KINDS = (
 # A mill name is one chunk of a key expression: no separators, no wildcards, no Zenoh
 # reserved characters (#, ?, $), no whitespace.
 _MILL_NAME = re.compile(r"[A-Za-z0-9_\-.]+")
-_NUMBER = re.compile(r"0|[1-9][0-9]*")
+_NUMBER = re.compile(r"0|[1-9][0-9]{0,5}")  # a looper or stand number; a longer chunk is no number
 
 
 @dataclass(frozen=True)
@@ -110,6 +110,11 @@ def everything(mill: str = DEFAULT_MILL) -> str:
 def _parse_number(chunk: str) -> int | None:
     # Only canonical decimals, so "04" and "4" cannot name the same looper twice.
     return int(chunk) if _NUMBER.fullmatch(chunk) else None
+
+
+def setpoint_key_looper_chunk(key: str) -> str:
+    """The looper chunk of a key the setpoint wildcard matched (``x`` of ``millsim/hsm/looper/x/setpoint``)."""
+    return str(key).split("/")[3]
 
 
 def parse_setpoint_key(key: str, mill: str | None = None) -> int | None:

@@ -26,7 +26,7 @@ from typing import Any, NamedTuple
 
 import zenoh
 
-from millsim.errors import MillsimError
+from millsim.errors import MillsimError, shown
 from services.bus import codec, keys
 
 _log = logging.getLogger(__name__)
@@ -34,7 +34,7 @@ _log = logging.getLogger(__name__)
 DEFAULT_LISTEN = ("tcp/127.0.0.1:7447",)
 MODES = ("peer", "client", "router")
 
-SetpointCallback = Callable[[int, "dict[str, float] | None", "str | None"], None]
+SetpointCallback = Callable[["int | None", "dict[str, float] | None", "str | None"], None]
 StateCallback = Callable[[], dict[str, Any]]
 
 
@@ -280,8 +280,9 @@ class ZenohBus:
         """Call ``callback(looper, payload, error)`` for every setpoint put on any looper.
 
         A good setpoint gives ``(n, {"theta_deg": ..., "sigma_mpa": ...}, None)``; a bad payload
-        gives ``(n, None, "one-line reason")`` so the caller can publish an ``input_refused``
-        event. The callback runs on a Zenoh worker thread.
+        gives ``(n, None, "one-line reason")``, and a key whose looper chunk is no number
+        ``(None, None, "one-line reason")``, so the caller can publish an ``input_refused`` event.
+        The callback runs on a Zenoh worker thread.
         """
 
         def handle(sample: zenoh.Sample) -> None:
@@ -290,11 +291,12 @@ class ZenohBus:
             key = str(sample.key_expr)
             looper = keys.parse_setpoint_key(key, self._mill)
             if looper is None:
-                _log.warning("ignored setpoint on unparsable key %s", key)
+                chunk = keys.setpoint_key_looper_chunk(key)
+                _run_guarded(callback, None, None, f"looper: {shown(chunk)} in the key is not a looper number")
                 return
             try:
                 payload, error = codec.decode_setpoint(sample.payload.to_bytes()), None
-            except ValueError as exc:
+            except MillsimError as exc:
                 payload, error = None, str(exc)
             _run_guarded(callback, looper, payload, error)
 

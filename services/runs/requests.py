@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from millsim.control.base import check_controller_name
-from millsim.errors import MillsimError, ScenarioError
+from millsim.errors import MillsimError, ScenarioError, shown
 from millsim.physics.trim import trim_mill
 from millsim.runner import build_mill, check_events, seeds_of
 from millsim.scenario import load_scenario, parse_scenario
@@ -106,5 +106,5 @@ def load_named_scenario(name: str, directory: Path | None = None):
     stem = name.removesuffix(".yaml").removesuffix(".yml")
     known = sorted(p.stem for p in directory.glob("*.yaml"))
     if not re.fullmatch(r"[A-Za-z0-9_.\-]+", stem) or stem not in known:
-        raise ScenarioError(f"scenario: '{name}' is not a scenario in {directory.name}/ ({', '.join(known)})")
+        raise ScenarioError(f"scenario: {shown(name)} is not a scenario in {directory.name}/ ({', '.join(known)})")
     return load_scenario(directory / f"{stem}.yaml")

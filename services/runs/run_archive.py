@@ -4,6 +4,7 @@ name, its events, its controllers' gains, and the run's metadata."""
 from __future__ import annotations
 
 import json
+import math
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -191,8 +192,9 @@ def _controllers_at(result: SimResult, initial: list[str], k: np.ndarray, period
 def archive_stride(scenario, archive_rate_hz: float) -> int:
     """Recorded samples per archived sample; refuses a rate the recording cannot give exactly."""
     record_period_s = scenario.control_period_s * scenario.record_every
-    stride = 1.0 / (archive_rate_hz * record_period_s)
-    whole = round(stride)
+    product = archive_rate_hz * record_period_s
+    stride = 1.0 / product if math.isfinite(product) and product > 0.0 else math.inf
+    whole = round(stride) if math.isfinite(stride) else 0
     if whole < 1 or abs(stride - whole) > 1e-6 * stride:
         raise ScenarioError(
             f"archive_rate_hz={archive_rate_hz:g} must be {1 / record_period_s:g} Hz (the scenario's "

@@ -45,7 +45,7 @@ def test_post_schedule_takes_yaml(client):
     [
         (
             lambda d: d["stands"][2].update(exit_thickness_mm=-1.0),
-            "stand F3 exit_thickness_mm: Input should be greater than 0",
+            "stand F3 exit_thickness_mm: Input should be greater than or equal to 0.5",
         ),
         (lambda d: d["strip"].pop("width_mm"), "strip.width_mm: required field is missing"),
         (
@@ -93,7 +93,7 @@ def test_mutating_endpoints_need_the_token_when_it_is_set(guarded_server):
             ("POST", "/schedules", renamed("t")),
             ("PUT", "/mill/loopers/2/setpoint", {"theta_deg": 21.0}),
             ("PUT", "/mill/loopers/2/controller", {"controller": "hinf"}),
-            ("PUT", "/mill/schedule", {"schedule_id": "paper-table2"}),
+            ("PUT", "/mill/schedule", {"schedule_name": "paper-table2"}),
             ("POST", "/runs", {"scenario": "matched-bias"}),
             ("DELETE", "/runs/0123456789abcdef", None),
         ]:

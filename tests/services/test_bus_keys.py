@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from millsim.errors import SetpointError
 from services.bus import codec, keys
 
 BUS_DIR = Path(__file__).resolve().parents[2] / "services" / "bus"
@@ -134,12 +135,19 @@ def test_decode_setpoint_accepts_either_field():
 @pytest.mark.parametrize(
     "payload, reason",
     [
-        (b"{}", "empty"),
-        (b'{"theta": 1}', "'theta' is unknown"),
-        (b'{"sigma_mpa": "6"}', "not a number"),
-        (b'{"sigma_mpa": true}', "not a number"),
+        (b"{}", "^give theta_deg, sigma_mpa or both$"),
+        (b'{"theta": 1}', "^theta: unknown field$"),
+        (b'{"sigma_mpa": "6"}', "^sigma_mpa: Input should be a valid number$"),
+        (b'{"sigma_mpa": true}', "^sigma_mpa: Input should be a valid number$"),
+        (b'{"theta_deg": 1e999}', "^theta_deg: Input should be a finite number$"),
+        (b'{"theta_deg": ' + b"9" * 400 + b"}", r"^payload: theta_deg: a number of 400 characters \(at most 40\)$"),
+        (b"[" * 100_000 + b"]" * 100_000, "^payload: nested deeper than 32 levels$"),
+        (b'{"theta_deg": 20, "theta_deg": 21}', "^payload: theta_deg: duplicate key$"),
+        (b"{not json", "^payload: not valid JSON: "),
     ],
 )
 def test_decode_setpoint_refuses_bad_shapes(payload, reason):
-    with pytest.raises(ValueError, match=reason):
+    """The reader and the model of every door (``millsim.documents``, ``millsim.setpoint``): one line naming
+    the field."""
+    with pytest.raises(SetpointError, match=reason):
         codec.decode_setpoint(payload)

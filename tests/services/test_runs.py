@@ -168,7 +168,7 @@ def test_coil_change_run_continues_on_the_next_schedule(client, wait_for, tmp_pa
 def test_coil_change_to_an_unknown_schedule_is_422(client):
     scenario = {**short_scenario("coils"), "events": [{"kind": "coil-change", "time_s": 0.5, "schedule": "nope.yaml"}]}
     response = client.post("/runs", json={"scenario": scenario})
-    assert response.status_code == 422 and "schedule: 'nope.yaml' is neither" in response.text, response.text
+    assert response.status_code == 422 and "schedule: no schedule is named 'nope.yaml'" in response.text, response.text
 
 
 @pytest.mark.parametrize(
@@ -176,9 +176,20 @@ def test_coil_change_to_an_unknown_schedule_is_422(client):
     [
         ({"scenario": "no-such"}, "scenario: 'no-such' is not a scenario in scenarios/ ("),
         ({"scenario": {**short_scenario("x"), "duration_s": -1}}, "duration_s: Input should be greater than 0"),
+        ({"scenario": {**short_scenario("x"), "duration_s": True}}, "duration_s: Input should be a valid number"),
+        ({"scenario": short_scenario("x"), "seeds": [-1]}, "seeds.0: Input should be greater than or equal to 0"),
+        (
+            {"scenario": short_scenario("x"), "archive_rate_hz": 5e-324},
+            "archive_rate_hz: Input should be greater than or equal to 0.01",
+        ),
+        ({"scenario": short_scenario("x"), "archive_rate_hz": 1e-310}, "archive_rate_hz: Input should be greater"),
+        (
+            {"scenario": short_scenario("x"), "archive_rate_hz": "100"},
+            "archive_rate_hz: Input should be a valid number",
+        ),
         (
             {"scenario": short_scenario("x"), "controllers": ["fuzzy"]},
-            "controllers.0: controller: unknown name 'fuzzy'",
+            "controllers.0: Input should be 'pid', 'pid-swapped',",
         ),
         (
             {"scenario": short_scenario("x"), "archive_rate_hz": 300},
@@ -186,7 +197,7 @@ def test_coil_change_to_an_unknown_schedule_is_422(client):
         ),
         (
             {"scenario": short_scenario("x"), "schedule": "../../etc/passwd"},
-            "schedule: '../../etc/passwd' is neither a stored schedule id nor a file in schedules/",
+            "schedule: String should match pattern",
         ),
         ({"scenario": {**short_scenario("x"), "duration_s": 5000}}, "above the limit of 3600 s per run"),
         (

@@ -230,8 +230,8 @@ def test_setpoints_reach_the_callback_and_bad_ones_carry_an_error(bus, remote):
     )
     wait_for(lambda: len(received) == 3, what="three setpoints")
     assert received[0] == (3, {"theta_deg": 21.0, "sigma_mpa": 6.5}, None)
-    assert received[1][:2] == (3, None) and "not JSON" in received[1][2]
-    assert received[2][:2] == (3, None) and "'theta' is unknown" in received[2][2]
+    assert received[1][:2] == (3, None) and received[1][2].startswith("payload: not valid JSON")
+    assert received[2] == (3, None, "theta: unknown field")
 
 
 def test_setpoints_of_another_mill_are_not_seen(bus, remote):

@@ -6,9 +6,11 @@ from fastapi import APIRouter, HTTPException, status
 from fastapi.concurrency import run_in_threadpool
 
 from millsim.errors import UnknownLooper
+from services.api.bodies import DocumentRoute
 from services.api.deps import MillDep, Mutating, StoreDep
 from services.api.schemas import (
     CoilAccepted,
+    CoilCancelled,
     CoilChange,
     ControllerAccepted,
     ControllerUpdate,
@@ -19,7 +21,7 @@ from services.api.schemas import (
 )
 from services.live.coils import CoilPlan
 
-router = APIRouter(prefix="/mill", tags=["mill"])
+router = APIRouter(prefix="/mill", tags=["mill"], route_class=DocumentRoute)
 
 SETPOINT_TIMEOUT_S = 5.0  # the pacing thread applies a setpoint within one block; this is for a stuck mill
 _REFUSALS = {401: {"model": Problem}, 404: {"model": Problem}, 409: {"model": Problem}, 422: {"model": Problem}}
@@ -74,10 +76,24 @@ async def put_schedule(body: CoilChange, mill: MillDep, store: StoreDep):
     if body.schedule is not None:
         item = await run_in_threadpool(store.add, body.schedule)
     else:
-        item = await run_in_threadpool(store.resolve, body.schedule_id)
+        item = await run_in_threadpool(store.resolve, body.schedule_ref())
     plan = CoilPlan(item.schedule, item.id, item.document, body.controller, dict(body.loopers))
     pending = mill.request_coil(plan)
     return {"status": "synthesizing", **pending}
+
+
+@router.delete(
+    "/schedule/pending",
+    response_model=CoilCancelled,
+    dependencies=[Mutating],
+    responses={401: {"model": Problem}, 404: {"model": Problem, "description": "no coil change is synthesizing"}},
+)
+async def cancel_schedule(mill: MillDep):
+    """Cancel the coil change that is synthesizing: its design process is killed, the mill rolls on."""
+    cancelled = await run_in_threadpool(mill.cancel_coil)
+    if cancelled is None:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, "schedule: no coil change is synthesizing")
+    return {"status": "cancelled", **cancelled}
 
 
 def _check_looper(mill, n: int) -> None:

@@ -8,12 +8,13 @@ from fastapi import APIRouter, Request, Response, status
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import FileResponse, StreamingResponse
 
+from services.api.bodies import DocumentRoute
 from services.api.deps import JobsDep, Mutating, SettingsDep, StoreDep
 from services.api.schemas import Problem, RunCreate, RunPublic
 from services.runs.queue import FINISHED, UnknownRun
 from services.runs.requests import prepare_run
 
-router = APIRouter(prefix="/runs", tags=["runs"])
+router = APIRouter(prefix="/runs", tags=["runs"], route_class=DocumentRoute)
 
 STREAM_POLL_S = 0.1
 KEEPALIVE_S = 15.0

@@ -1,11 +1,9 @@
 """``/schedules``: store validated rolling schedules (JSON or YAML bodies) and read them back."""
 
-import json
-
 from fastapi import APIRouter, Request, Response, status
 from fastapi.concurrency import run_in_threadpool
 
-from millsim.documents import parse_yaml
+from millsim.documents import parse_body
 from millsim.errors import ScheduleError
 from services.api.deps import Mutating, StoreDep
 from services.api.schemas import Problem, ScheduleDetail, SchedulePublic
@@ -22,27 +20,21 @@ _BODY_DOC = {
         },
     }
 }
-_REFUSALS = {401: {"model": Problem}, 413: {"model": Problem}, 422: {"model": Problem}}
+_REFUSALS = {
+    401: {"model": Problem},
+    409: {"model": Problem, "description": "another schedule has this name"},
+    413: {"model": Problem},
+    422: {"model": Problem},
+}
 
 
 def parse_document(body: bytes, content_type: str) -> dict:
-    """The schedule document of a request body: YAML when the content type says so, JSON otherwise."""
-    try:
-        if "yaml" in content_type:
-            document = parse_yaml(body.decode("utf-8"), "body", ScheduleError)
-        else:
-            document = json.loads(body, parse_constant=_refuse_constant)
-    except UnicodeDecodeError:
-        raise ScheduleError("body: not UTF-8 text") from None
-    except json.JSONDecodeError as exc:
-        raise ScheduleError(f"body: not valid JSON: {exc.msg} at char {exc.pos}") from None
+    """The schedule document of a request body (``millsim.documents.parse_body``: YAML when the content type
+    says so, JSON otherwise)."""
+    document = parse_body(body, content_type, "body", ScheduleError)
     if not isinstance(document, dict):
         raise ScheduleError("schedule: expected a mapping at the top level")
     return document
-
-
-def _refuse_constant(name: str):
-    raise ScheduleError(f"body: {name} is not a JSON number")
 
 
 @router.post(
