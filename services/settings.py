@@ -73,6 +73,7 @@ class Settings(BaseSettings):
     max_queued_runs: int = Field(64, ge=1, le=4000)
     max_run_sim_s: float = Field(3600.0, gt=0)
     max_body_bytes: int = Field(1024 * 1024, ge=1024)
+    coil_design_timeout_s: float = Field(120.0, gt=0, le=3600)  # a coil change synthesizing longer is cancelled
     api_token: SecretStr | None = None
 
     @field_validator("zenoh_listen", "zenoh_connect", mode="before")

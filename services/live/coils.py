@@ -14,10 +14,15 @@ from millsim.errors import MillsimError
 from millsim.params import MillParams
 from millsim.runner import design_looper
 from millsim.schedule import Schedule, to_params
-from services.procs import ignore_interrupts, spawn_pool
+from millsim.sim.engine import Simulation
+from services.procs import spawn_pool, stop_pool
 from services.telemetry import TelemetryKeys
 
 _log = logging.getLogger(__name__)
+
+
+class MillBusy(MillsimError):
+    """The live mill cannot take this command now (not rolling yet, or the same change is synthesizing)."""
 
 
 @dataclass(frozen=True)
@@ -41,6 +46,10 @@ class CoilDesign:
     plan: CoilPlan
     params: MillParams
     controllers: tuple[LooperController, ...]
+
+    def simulation(self, period_s: float, record_every: int = 1) -> Simulation:
+        """A fresh simulation of this coil from its trim."""
+        return Simulation(self.params, list(self.controllers), period_s=period_s, record_every=record_every)
 
 
 @dataclass
@@ -71,12 +80,11 @@ def design_coil(plan: CoilPlan) -> CoilDesign:
 
 
 def _warm_up() -> None:
-    """The design process's initializer; unpickling it imports this module, and with it the synthesis stack."""
-    ignore_interrupts()
+    """Unpickling this in the design process imports this module, and with it the synthesis stack."""
 
 
 class DesignPool:
-    """One design process (spawned, so no thread of the server is forked); replaced if it dies."""
+    """One design process (spawned, so no thread of the server is forked); replaced if it dies or is killed."""
 
     def __init__(self, max_workers: int = 1):
         self._max_workers = max_workers
@@ -84,8 +92,8 @@ class DesignPool:
         self._executor = self._new()
 
     def _new(self) -> cf.ProcessPoolExecutor:
-        executor = spawn_pool(self._max_workers, initializer=_warm_up)
-        self.warm = executor.submit(_warm_up)  # start the process now, not at the first coil change
+        executor = spawn_pool(self._max_workers)
+        self.warm = executor.submit(_warm_up)  # import the synthesis stack now, not at the first coil change
         return executor
 
     def submit(self, fn: Callable, *args) -> cf.Future:
@@ -98,9 +106,16 @@ class DesignPool:
                 self._executor = self._new()
                 return self._executor.submit(fn, *args)
 
-    def shutdown(self) -> None:
+    def restart(self) -> None:
+        """Kill the design process and what it was designing (its futures fail), and start a fresh one."""
         with self._lock:
-            self._executor.shutdown(wait=True, cancel_futures=True)
+            old, self._executor = self._executor, self._new()
+        stop_pool(old)
+
+    def shutdown(self) -> None:
+        """Kill the design process: a stopping server never waits for a synthesis."""
+        with self._lock:
+            stop_pool(self._executor)
 
 
 def failure_reason(exc: BaseException) -> str:
@@ -109,4 +124,6 @@ def failure_reason(exc: BaseException) -> str:
         return str(exc)
     if isinstance(exc, cf.CancelledError):
         return "cancelled (the server is stopping)"
+    if isinstance(exc, cf.process.BrokenProcessPool):
+        return "cancelled (its design process was stopped)"
     return f"{type(exc).__name__}: {exc}"

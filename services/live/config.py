@@ -23,6 +23,9 @@ class LiveConfig:
     archive_keep_bytes: int = 10 * 2**30  # the live archives' total; the oldest files go first
     outbox_size: int = OUTBOX_SIZE
     lag_window: int = LAG_WINDOW  # blocks kept for the lag percentiles
+    coil_design_timeout_s: float = 120.0  # a coil change whose synthesis takes longer is cancelled
+    fault_limit: int = 3  # faults of one schedule within fault_window_s after which the mill stops retrying it
+    fault_window_s: float = 10.0
 
     @property
     def telemetry_rate_hz(self) -> float:

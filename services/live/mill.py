@@ -14,25 +14,24 @@ import numpy as np
 
 from millsim.control.base import LooperController, check_controller_name
 from millsim.errors import MillsimError, SetpointError
-from millsim.runner import design_looper
 from millsim.sim import kernel
 from millsim.sim.engine import STATUS_NAMES, Simulation
 from millsim.units import DEG, MPA
-from services.live.coils import Coil, CoilDesign, CoilPlan, DesignPool, check_plan, design_coil, failure_reason
+from services.live.coil_change import CoilChanges
+from services.live.coils import Coil, CoilDesign, CoilPlan, DesignPool, MillBusy, check_plan
 from services.live.config import LiveConfig
+from services.live.faults import FaultGuard, FaultReport, give_up
 from services.live.outbox import Outbox, Publisher
 from services.live.pacing import LagStats
-from services.live.state import Snapshot, coil_state, telemetry_counts
+from services.live.state import Snapshot, mill_state, telemetry_counts
+from services.live.switches import ControllerSwitches
 from services.telemetry import TelemetryKeys, stand_numbers
 from services.timestamps import utc_now
 
 _log = logging.getLogger(__name__)
 
 RESYNC_LAG_S = 0.5  # further behind than this, the mill re-anchors to the wall clock instead of racing
-
-
-class MillBusy(MillsimError):
-    """The live mill cannot take this command now (not rolling yet, or the same change is synthesizing)."""
+__all__ = ["LiveMill", "MillBusy", "SetpointApplied"]
 
 
 @dataclass(frozen=True)
@@ -51,12 +50,20 @@ class LiveMill:
         self.bus = bus
         self._designer = designer
         self._commands: queue.SimpleQueue = queue.SimpleQueue()
-        self._outbox = Outbox(config, bus, on_error=self._record_error)
+        self._outbox = Outbox(config, bus, on_error=lambda message: setattr(self, "last_error", message))
         self._stopping = threading.Event()
-        self._lock = threading.Lock()  # pending work shared with request threads
-        self._sim: Simulation | None = None  # the pacing thread's alone
+        # the snapshot, the pending work and the fault report, read together by request threads (state)
+        self._lock = threading.Lock()
+        self._sim: Simulation | None = None  # the pacing thread's alone; None before the first coil, or holding
         self._coil: Coil | None = None
         self._snapshot: Snapshot | None = None
+        self._changes = CoilChanges(
+            designer, self._lock, config.coil_design_timeout_s, self.install_coil, self._coil_refused
+        )
+        self._switches = ControllerSwitches(designer, self._lock, self._switch_designed, self._switch_refused)
+        self._guard = FaultGuard(config.fault_limit, config.fault_window_s)
+        self._fault: FaultReport | None = None
+        self._last_good: CoilDesign | None = None  # the coil rolling before the one now, as it was left
         self._seq: dict[str, int] = {}
         self._coils = 0
         self._origin = 0.0
@@ -65,8 +72,6 @@ class LiveMill:
         self.overruns = 0
         self.faults = 0
         self.last_error: str | None = None
-        self._pending_coil: dict | None = None
-        self._pending_controllers: dict[int, str] = {}
         self._pacer = threading.Thread(target=self._pace_loop, name=f"millsim-pacing-{config.mill}", daemon=True)
         self._kernel_warm = False
 
@@ -83,76 +88,68 @@ class LiveMill:
             self._pacer.join()
         self._outbox.close()
 
-    def _record_error(self, message: str) -> None:
-        self.last_error = message
-
     # --- coils -----------------------------------------------------------------------------------------
 
     def request_coil(self, plan: CoilPlan) -> dict:
         """Start trimming and synthesising a new coil off the real-time loop; the mill switches when ready."""
         check_plan(plan)
-        with self._lock:
-            if self._pending_coil is not None:
-                raise MillBusy(
-                    f"schedule: coil {self._pending_coil['name']} is still synthesizing; try again when it is rolling"
-                )
-            self._pending_coil = {
-                "schedule_id": plan.schedule_id,
-                "name": plan.schedule.name,
-                "since_utc": utc_now("seconds"),
-            }
-            pending = dict(self._pending_coil)
-        future = self._designer.submit(design_coil, plan)
-        future.add_done_callback(lambda f: self._coil_designed(f, plan))
-        return pending
+        return self._changes.request(plan)
 
-    def _coil_designed(self, future: cf.Future, plan: CoilPlan) -> None:
-        try:
-            design = future.result()
-        except (Exception, cf.CancelledError) as exc:  # noqa: BLE001 - reported as an event, the mill rolls on
-            with self._lock:
-                self._pending_coil = None
-            reason = failure_reason(exc)
-            self.last_error = f"schedule {plan.schedule.name}: {reason}"
-            self._event(
-                "input_refused", f"coil change to {plan.schedule.name} refused: {reason}", schedule_id=plan.schedule_id
-            )
-            return
-        if not self._stopping.is_set():
-            self.install_coil(design)
+    def cancel_coil(self) -> dict | None:
+        """Cancel the coil change that is synthesizing (its design process is killed); None if there is none."""
+        return self._changes.cancel()
 
-    def install_coil(self, design: CoilDesign) -> None:
-        """Queue a designed coil; the pacing thread swaps it in between two blocks."""
-        sim = Simulation(
-            design.params,
-            list(design.controllers),
-            period_s=self.config.period_s,
-            record_every=self.config.record_every,
+    def _coil_refused(self, plan: CoilPlan, reason: str) -> None:
+        self.last_error = f"schedule {plan.schedule.name}: {reason}"
+        self._event(
+            "input_refused", f"coil change to {plan.schedule.name} refused: {reason}", schedule_id=plan.schedule_id
         )
-        if not self._kernel_warm:  # the first advance loads (or compiles) the kernel: not on the real-time loop
-            Simulation(design.params, list(design.controllers), period_s=self.config.period_s).advance(
-                np.zeros((1, sim.layout.n_disturbances))
-            )
-            self._kernel_warm = True
-        self._commands.put(lambda: self._swap_coil(sim, design))
 
-    def _swap_coil(self, sim: Simulation, design: CoilDesign) -> None:
-        self._coils += 1
+    def install_coil(self, design: CoilDesign, token: int | None = None) -> None:
+        """Queue a designed coil; the pacing thread swaps it in between two blocks (if coil change ``token``
+        still stands: it may have been cancelled meanwhile)."""
+        if self._stopping.is_set():
+            return
+        sim = self._fresh_sim(design)
+        if not self._kernel_warm:  # the first advance loads (or compiles) the kernel: not on the real-time loop
+            design.simulation(self.config.period_s).advance(np.zeros((1, sim.layout.n_disturbances)))
+            self._kernel_warm = True
+        self._commands.put(lambda: self._install(sim, design, token))
+
+    def _fresh_sim(self, design: CoilDesign) -> Simulation:
+        return design.simulation(self.config.period_s, self.config.record_every)
+
+    def _install(self, sim: Simulation, design: CoilDesign, token: int | None) -> None:
+        leaving = self._design_now()
+        if self._swap_coil(sim, design, token, clear_fault=True) and leaving is not None:
+            self._last_good = leaving
+
+    def _design_now(self) -> CoilDesign | None:
+        """The design of the coil rolling now, with the setpoints and controllers it has now."""
+        if self._sim is None or self._coil is None:
+            return None
+        return replace(self._coil.design, params=self._sim.params, controllers=tuple(self._sim.controllers))
+
+    def _swap_coil(self, sim: Simulation, design: CoilDesign, token: int | None = None, clear_fault=False) -> bool:
+        """Roll ``sim`` as the next coil; False (and nothing changes) if coil change ``token`` was cancelled."""
         p = design.params
         coil = Coil(
-            self._coils,
+            self._coils + 1,
             design,
             utc_now("seconds"),
             TelemetryKeys(self.config.mill, p.looper_numbers, stand_numbers(p), self._seq),
         )
-        self._sim, self._coil = sim, coil
+        with self._lock:  # the snapshot and the pending work change together: state() is one moment
+            if token is not None and not self._changes.finish(token):
+                return False
+            if clear_fault:
+                self._fault = None
+            self._coils += 1
+            self._sim, self._coil = sim, coil
+            self._switches.clear_locked()
+            self._snapshot = Snapshot.of(sim, coil)
         self._zeros = np.zeros((self.config.periods_per_block, sim.layout.n_disturbances))
         self._origin = time.perf_counter()
-        with self._lock:
-            if self._pending_coil is not None and self._pending_coil["schedule_id"] == design.plan.schedule_id:
-                self._pending_coil = None
-            self._pending_controllers.clear()
-        self._take_snapshot()
         self._event(
             "schedule_loaded",
             f"coil {coil.number}: schedule {design.plan.schedule.name}",
@@ -160,6 +157,7 @@ class LiveMill:
             coil=coil.number,
             controllers={str(n): c.name for n, c in zip(p.looper_numbers, design.controllers)},
         )
+        return True
 
     # --- setpoints and controllers ---------------------------------------------------------------------
 
@@ -185,13 +183,14 @@ class LiveMill:
             return  # the caller gave up waiting; an unanswered change is not applied
         sim = self._sim
         try:
+            if sim is None:
+                raise MillBusy(_HOLDING)
             sim.set_setpoint(
                 number, None if theta_deg is None else theta_deg * DEG, None if sigma_mpa is None else sigma_mpa * MPA
             )
-        except MillsimError as exc:
+        except MillsimError as exc:  # the event says why in words: a raw value (inf, say) may not encode
             future.set_exception(exc)
-            request = {k: v for k, v in {"theta_deg": theta_deg, "sigma_mpa": sigma_mpa}.items() if v is not None}
-            self._event("input_refused", str(exc), looper=number, source=source, request=request)
+            self._event("input_refused", str(exc), looper=number, source=source)
             return
         j = number - sim.params.first_looper
         applied = SetpointApplied(
@@ -216,10 +215,11 @@ class LiveMill:
         future.set_exception(exc)
         self._event("input_refused", str(exc), looper=number, source=source)
 
-    def on_bus_setpoint(self, number: int, payload: dict | None, error: str | None) -> None:
+    def on_bus_setpoint(self, number: int | None, payload: dict | None, error: str | None) -> None:
         """``ZenohBus.on_setpoint`` callback: the same path as REST; refusals go out on ``events``."""
-        if error is not None:
-            self._event("input_refused", f"looper {number}: {error}", looper=number, source="zenoh")
+        if error is not None or number is None:
+            detail = error if number is None else f"looper {number}: {error}"
+            self._event("input_refused", detail or "setpoint refused", looper=number, source="zenoh")
             return
         self.request_setpoint(number, payload.get("theta_deg"), payload.get("sigma_mpa"), source="zenoh")
 
@@ -228,36 +228,20 @@ class LiveMill:
         check_controller_name(name)
         snap = self._require_snapshot()
         snap.params.looper_index(number)
-        with self._lock:
-            if number in self._pending_controllers:
-                raise MillBusy(
-                    f"looper {number}: a switch to {self._pending_controllers[number]} is still synthesizing"
-                )
-            self._pending_controllers[number] = name
-        coil = snap.coil
-        future = self._designer.submit(design_looper, snap.params, number, name)
-        future.add_done_callback(lambda f: self._controller_designed(f, coil, number, name, source))
-        return {"looper": number, "controller": name, "status": "synthesizing"}
+        if self._sim is None:
+            raise MillBusy(_HOLDING)
+        return self._switches.request(snap, number, name, source)
 
-    def _controller_designed(self, future: cf.Future, coil: Coil, number: int, name: str, source: str) -> None:
-        try:
-            controller = future.result()
-        except (Exception, cf.CancelledError) as exc:  # noqa: BLE001 - reported as an event, the mill rolls on
-            with self._lock:
-                self._pending_controllers.pop(number, None)
-            self._event(
-                "input_refused",
-                f"looper {number}: controller {name}: {failure_reason(exc)}",
-                looper=number,
-                source=source,
-            )
-            return
+    def _switch_designed(self, coil: Coil, number: int, controller: LooperController, source: str) -> None:
         self._commands.put(lambda: self._switch(coil, number, controller, source))
+
+    def _switch_refused(self, number: int, detail: str, source: str) -> None:
+        self._event("input_refused", detail, looper=number, source=source)
 
     def _switch(self, coil: Coil, number: int, controller: LooperController, source: str) -> None:
         with self._lock:
-            self._pending_controllers.pop(number, None)
-        if coil is not self._coil:
+            self._switches.clear_locked(number)
+        if coil is not self._coil or self._sim is None:
             self._event(
                 "input_refused",
                 f"looper {number}: switch to {controller.name} dropped: the coil changed while it was synthesized",
@@ -341,22 +325,33 @@ class LiveMill:
                 return
 
     def _restart_after_fault(self, sim: Simulation) -> None:
+        """Restart a diverged plant from its trim as a new coil, until its schedule has faulted too often."""
         self.faults += 1
+        coil = self._coil
+        plan = coil.design.plan
+        faults = self._guard.record(plan.schedule_id, time.monotonic())
         status = STATUS_NAMES[sim.status]
-        detail = (
-            f"coil {self._coil.number}: plant {status} at t = {sim.t_s:.3f} s; restarted from the trim as a new coil"
-        )
-        self.last_error = detail
-        self._event("fault", detail, status=status)
-        design = replace(self._coil.design, params=sim.params, controllers=tuple(sim.controllers))
-        fresh = Simulation(
-            sim.params, list(sim.controllers), period_s=self.config.period_s, record_every=self.config.record_every
-        )
-        self._swap_coil(fresh, design)
+        reason = f"plant {status} at t = {sim.t_s:.3f} s"
+        design = self._design_now()
+        if not self._guard.exhausted(faults):
+            self.last_error = f"coil {coil.number}: {reason}; restarted from the trim as a new coil"
+            self._event("fault", self.last_error, status=status, faults=faults)
+            self._swap_coil(self._fresh_sim(design), design)
+            return
+        report, good = give_up(plan, faults, reason, self._guard.window_s, self._last_good)
+        self.last_error = report.describe(coil.number)
+        self._event("fault", self.last_error, status=status, faults=faults, action=report.action)
+        with self._lock:
+            self._fault = report
+            if good is None:
+                self._sim = self._coil = None  # the pacing thread idles until the next coil change
+        if good is not None:
+            self._swap_coil(self._fresh_sim(good), good)
 
     def _take_snapshot(self) -> None:
-        sim = self._sim
-        self._snapshot = Snapshot(self._coil, sim.t_s, sim.x.copy(), sim.params, tuple(c.name for c in sim.controllers))
+        snapshot = Snapshot.of(self._sim, self._coil)
+        with self._lock:
+            self._snapshot = snapshot
 
     def _event(self, kind: str, detail: str, **fields) -> None:
         """Publish an event of the coil rolling now (from the pacing thread) or of the last snapshot."""
@@ -369,29 +364,32 @@ class LiveMill:
     # --- state -----------------------------------------------------------------------------------------
 
     def state(self) -> dict:
-        """JSON-ready snapshot for ``GET /mill/state`` and the Zenoh ``state`` queryable."""
-        snap = self._snapshot
+        """JSON-ready state for ``GET /mill/state`` and the Zenoh ``state`` queryable: the snapshot, the
+        pending work and the fault report of one moment (they change together, under the lock)."""
         with self._lock:
-            pending_coil = dict(self._pending_coil) if self._pending_coil else None
-            pending_controllers = {str(n): name for n, name in self._pending_controllers.items()}
-        if not self._pacer.is_alive():
-            status = "stopped"
-        elif pending_coil is not None or pending_controllers or snap is None:
-            status = "synthesizing"
-        else:
-            status = "rolling"
-        return {
-            "mill": self.config.mill,
-            "status": status,
-            "rolling": snap is not None and self._pacer.is_alive(),
-            "telemetry_rate_hz": self.config.telemetry_rate_hz,
-            "block_s": self.config.periods_per_block * self.config.period_s,
-            "lag_ms": self.lag.summary_ms(),
-            "overruns": self.overruns,
-            "faults": self.faults,
-            "pending": {"schedule": pending_coil, "controllers": pending_controllers},
-            "telemetry": telemetry_counts(self.bus.stats(), self._outbox.drops()),
-            "archive": self._outbox.archives.state(),
-            "last_error": self.last_error,
-            **coil_state(snap),
-        }
+            snap = self._snapshot
+            pending = {
+                "schedule": self._changes.pending_locked(),
+                "controllers": self._switches.pending_locked(),
+            }
+            fault = None if self._fault is None else self._fault.public()
+            holding = self._sim is None
+        return mill_state(
+            self.config,
+            snap,
+            pending,
+            fault,
+            rolling=self._pacer.is_alive() and snap is not None and not holding,
+            stopped=not self._pacer.is_alive(),
+            counters={
+                "lag_ms": self.lag.summary_ms(),
+                "overruns": self.overruns,
+                "faults": self.faults,
+                "telemetry": telemetry_counts(self.bus.stats(), self._outbox.drops()),
+                "archive": self._outbox.archives.state(),
+                "last_error": self.last_error,
+            },
+        )
+
+
+_HOLDING = "mill: holding after repeated faults; change the coil (PUT /mill/schedule) to roll again"

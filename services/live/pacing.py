@@ -10,18 +10,21 @@ from services.live.config import LAG_WINDOW
 
 
 class LagStats:
-    """Lag of each block (wall minus simulated time at its end), with percentiles over the last ``window``."""
+    """Lag of each block (wall minus simulated time at its end), with percentiles and maximum over the last
+    ``window`` blocks (the last minute at 5 ms blocks)."""
 
     def __init__(self, window: int = LAG_WINDOW):
         self._ring = np.zeros(window)
-        self.max_s = 0.0
         self.count = 0
 
     def add(self, lag_s: float) -> None:
         self._ring[self.count % self._ring.size] = lag_s
         self.count += 1
-        if lag_s > self.max_s:
-            self.max_s = lag_s
+
+    def since(self, count: int) -> np.ndarray:
+        """The lags of the blocks after the first ``count`` (those still in the window), oldest first."""
+        values = self.values_s()
+        return values[max(0, values.size - (self.count - count)) :]
 
     def values_s(self) -> np.ndarray:
         """The lags in the window, oldest first."""
@@ -39,7 +42,7 @@ class LagStats:
             "last": float(lags[-1] * 1e3),
             "p50": float(p50),
             "p99": float(p99),
-            "max": self.max_s * 1e3,
+            "max": float(lags.max() * 1e3),
             "blocks": self.count,
         }
 

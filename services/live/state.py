@@ -11,6 +11,7 @@ from millsim.params import MillParams
 from millsim.physics.mill import layout_of
 from millsim.units import DEG, MPA
 from services.live.coils import Coil
+from services.live.config import LiveConfig
 from services.telemetry import stand_numbers
 
 
@@ -22,6 +23,48 @@ class Snapshot(NamedTuple):
     x: np.ndarray
     params: MillParams
     controllers: tuple[str, ...]
+
+    @classmethod
+    def of(cls, sim, coil: Coil) -> Snapshot:
+        """The snapshot of a ``Simulation`` rolling ``coil`` now."""
+        return cls(coil, sim.t_s, sim.x.copy(), sim.params, tuple(c.name for c in sim.controllers))
+
+
+def mill_state(
+    config: LiveConfig,
+    snap: Snapshot | None,
+    pending: dict,
+    fault: dict | None,
+    *,
+    rolling: bool,
+    stopped: bool,
+    counters: dict,
+) -> dict:
+    """The JSON of ``GET /mill/state``: the status, the counters, and the coil of the snapshot.
+
+    ``status`` is ``stopped`` once the pacing thread ended, ``faulted`` from a schedule that faulted too often
+    until the next coil change, ``synthesizing`` while a coil or controller is designed (or before the first
+    coil), else ``rolling``.
+    """
+    if stopped:
+        status = "stopped"
+    elif fault is not None:
+        status = "faulted"
+    elif pending["schedule"] is not None or pending["controllers"] or snap is None:
+        status = "synthesizing"
+    else:
+        status = "rolling"
+    return {
+        "mill": config.mill,
+        "status": status,
+        "rolling": rolling,
+        "telemetry_rate_hz": config.telemetry_rate_hz,
+        "block_s": config.periods_per_block * config.period_s,
+        **counters,
+        "pending": pending,
+        "fault": fault,
+        **coil_state(snap),
+    }
 
 
 def telemetry_counts(bus: dict[str, int], drops: dict[str, int]) -> dict:

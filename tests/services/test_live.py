@@ -144,14 +144,12 @@ def test_invalid_setpoints_are_refused_with_the_reason_and_change_nothing(
     response = client.put("/mill/loopers/3/setpoint", json={"theta_deg": 60.0})
     assert response.status_code == 422
     assert response.json()["detail"] == "looper 3: theta_deg=60 is outside its angle range (5, 45) deg"
-    assert (
-        client.put("/mill/loopers/3/setpoint", json={"sigma_mpa": -1})
-        .json()["detail"]
-        .startswith("looper 3: sigma_mpa=-1 is outside (0, ")
+    too_tight = client.put("/mill/loopers/3/setpoint", json={"sigma_mpa": 90.0})
+    assert too_tight.json()["detail"].startswith("looper 3: sigma_mpa=90 is outside (0, ")
+    assert client.put("/mill/loopers/3/setpoint", json={"sigma_mpa": -1}).json()["detail"] == (
+        "sigma_mpa: Input should be greater than 0"
     )
-    assert client.put("/mill/loopers/3/setpoint", json={"theta": 20}).json()["detail"] == (
-        "theta: Extra inputs are not permitted"
-    )
+    assert client.put("/mill/loopers/3/setpoint", json={"theta": 20}).json()["detail"] == "theta: unknown field"
     unknown = client.put("/mill/loopers/9/setpoint", json={"theta_deg": 20})
     assert unknown.status_code == 404
     assert unknown.json()["detail"] == "looper: 9 is not a looper of this mill (1..6)"
@@ -168,7 +166,11 @@ def test_invalid_setpoints_are_refused_with_the_reason_and_change_nothing(
     )
     details = [e["detail"] for e in refused]
     assert "looper 3: theta_deg=60 is outside its angle range (5, 45) deg" in details
-    assert any("not JSON" in d for d in details) and any("'speed' is unknown" in d for d in details)
+    assert (
+        "looper 3: payload: not valid JSON: Expecting property name enclosed in double quotes at line 1 column 2"
+        in (details)
+    )
+    assert "looper 3: speed: unknown field" in details
     assert {e["source"] for e in refused} == {"rest", "zenoh"}
 
     time.sleep(0.1)
@@ -231,7 +233,7 @@ def test_coil_change_synthesizes_then_switches_and_archives_each_coil(live_serve
     during = client.get("/mill/state").json()
     assert during["status"] == "synthesizing" and during["pending"]["schedule"]["name"] == "paper-table2-9mpa"
     assert during["rolling"] and during["coil"] == before["coil"]  # the old coil rolls on meanwhile
-    assert client.put("/mill/schedule", json={"schedule_id": "paper-table2"}).status_code == 409
+    assert client.put("/mill/schedule", json={"schedule_name": "paper-table2"}).status_code == 409
     state = wait_for(
         lambda: (lambda s: s if s["coil"] > before["coil"] and s["status"] == "rolling" else None)(
             client.get("/mill/state").json()
@@ -351,7 +353,7 @@ def test_pruning_deletes_the_oldest_archives_and_never_the_open_one(tmp_path):
 
 
 def test_a_coil_change_naming_a_looper_the_schedule_lacks_is_refused_before_synthesis(client):
-    response = client.put("/mill/schedule", json={"schedule_id": "paper-table2", "loopers": {"9": "hinf"}})
+    response = client.put("/mill/schedule", json={"schedule_name": "paper-table2", "loopers": {"9": "hinf"}})
     assert response.status_code == 422
     assert response.json()["detail"] == "loopers: 9 is not a looper of this mill (1..6)"
     assert client.get("/mill/state").json()["pending"]["schedule"] is None
