@@ -32,6 +32,10 @@ services:
       MILLSIM_ZENOH_MODE: client  # a client of the router (also the default when --zenoh-connect is given)
       MILLSIM_API_TOKEN: ${MILLSIM_API_TOKEN:-}  # set it: without a token anyone reaching port 8000 steers the mill
     depends_on: [zenoh]
+    # docker stop sends SIGTERM, then SIGKILL after the grace period: millsim finishes the live coil's archive,
+    # stops its design and run processes and closes the bus within services.runtime.SHUTDOWN_BUDGET_S (20 s)
+    stop_signal: SIGTERM
+    stop_grace_period: 60s
     ports:
       - "127.0.0.1:8000:8000"
     volumes:

@@ -74,6 +74,12 @@ def cmd_archive_info(args) -> None:
     _print_json(archive_info(args.file).to_json())
 
 
+def cmd_archive_repair(args) -> None:
+    from services.archive.repair import repair_archive
+
+    _print_json(repair_archive(args.file).to_json())
+
+
 def cmd_archive_export(args) -> None:
     for path in export_csv(args.file, args.csv):
         print(path)
@@ -141,6 +147,9 @@ def build_parser() -> argparse.ArgumentParser:
     c = asub.add_parser("info")
     c.add_argument("file")
     c.set_defaults(func=cmd_archive_info)
+    c = asub.add_parser("repair", help="rewrite a file a killed writer left unfinished from its readable prefix")
+    c.add_argument("file")
+    c.set_defaults(func=cmd_archive_repair)
     c = asub.add_parser("export")
     c.add_argument("file")
     c.add_argument("--csv", required=True, metavar="DIR")
@@ -188,6 +197,9 @@ def main(argv=None) -> None:
         args.func(args)
     except MillsimError as exc:
         print(f"millsim: error: {exc}", file=sys.stderr)
+        sys.exit(2)
+    except FileNotFoundError as exc:  # a FILE argument that is not there
+        print(f"millsim: error: {exc.filename}: {exc.strerror}", file=sys.stderr)
         sys.exit(2)
     except BrokenPipeError:
         sys.exit(0)

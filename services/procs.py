@@ -1,25 +1,94 @@
-"""Child processes of the server and the regression: spawned, never forked, and deaf to the terminal's Ctrl-C.
+"""Child processes of the server and the regression: spawned, never forked, deaf to the terminal's signals,
+and never alive after their parent.
 
 A server runs threads (pacing, telemetry, Zenoh, uvicorn); forking it could copy a lock another thread
-holds, so every pool here spawns fresh interpreters. Ctrl-C reaches the whole process group: the parent,
-not the child, decides when a child stops.
+holds, so every pool here spawns fresh interpreters. Ctrl-C reaches the whole process group, and systemd's
+SIGTERM a whole control group: the parent, not the child, decides when a child stops. A child asks Linux to
+kill it when its parent dies (``PR_SET_PDEATHSIG``), so not even ``kill -9`` of the server leaves one behind.
+
+Linux sends that signal when the *thread* that spawned the child ends, not the process; so every pool's
+processes are spawned by one thread that lives as long as the server (``_SPAWNER``), never by a request
+thread that a thread pool retires after ten idle seconds.
 """
 
+from __future__ import annotations
+
 import concurrent.futures as cf
+import ctypes
+import logging
 import multiprocessing
+import os
 import signal
+import sys
+import time
 from collections.abc import Callable
 
+_log = logging.getLogger(__name__)
+
 SPAWN = multiprocessing.get_context("spawn")
+PR_SET_PDEATHSIG = 1  # linux/prctl.h
+_SPAWNER = cf.ThreadPoolExecutor(1, thread_name_prefix="millsim-spawner")  # its thread never retires
 
 
 def ignore_interrupts() -> None:
-    """Ignore SIGINT in this (child) process; call it first thing in a pool's initializer."""
+    """Ignore SIGINT and SIGTERM in this (child) process: its parent stops it."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+
+
+def die_with_parent(parent_pid: int) -> None:
+    """Be killed (SIGKILL) when the parent dies; exit now if it already has. A no-op off Linux."""
+    if sys.platform.startswith("linux"):
+        libc = ctypes.CDLL(None, use_errno=True)
+        if libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0) != 0:
+            _log.warning("prctl(PR_SET_PDEATHSIG) failed: errno %d", ctypes.get_errno())
+    if os.getppid() != parent_pid:  # the parent died before the request above took effect
+        os._exit(1)
+
+
+def _child_init(parent_pid: int, initializer: Callable[..., None] | None, initargs: tuple) -> None:
+    die_with_parent(parent_pid)
+    ignore_interrupts()
+    if initializer is not None:
+        initializer(*initargs)
+
+
+def _started(pid: int) -> int:
+    return pid
 
 
 def spawn_pool(
     workers: int, initializer: Callable[..., None] | None = None, initargs: tuple = ()
 ) -> cf.ProcessPoolExecutor:
-    """A process pool of ``workers`` spawned interpreters, each running ``initializer(*initargs)`` first."""
-    return cf.ProcessPoolExecutor(workers, mp_context=SPAWN, initializer=initializer, initargs=initargs)
+    """A process pool of ``workers`` spawned interpreters, all started now (by ``_SPAWNER``), each dying with
+    this process and running ``initializer(*initargs)`` first."""
+    return _SPAWNER.submit(_new_pool, workers, initializer, initargs).result()
+
+
+def _new_pool(workers: int, initializer, initargs) -> cf.ProcessPoolExecutor:
+    pool = cf.ProcessPoolExecutor(
+        workers, mp_context=SPAWN, initializer=_child_init, initargs=(os.getpid(), initializer, initargs)
+    )
+    # a submit starts one process while none is idle: these start them all, from this thread
+    for _ in range(workers):
+        pool.submit(_started, 0)
+    return pool
+
+
+def pool_processes(pool: cf.ProcessPoolExecutor) -> list:
+    """A pool's worker processes (``multiprocessing.Process``; the executor keeps them in a private table)."""
+    return list((getattr(pool, "_processes", None) or {}).values())
+
+
+def stop_pool(pool: cf.ProcessPoolExecutor, timeout_s: float = 0.0) -> None:
+    """Stop a pool without waiting for its work: queued work is cancelled, workers still busy after
+    ``timeout_s`` are killed."""
+    processes = pool_processes(pool)
+    pool.shutdown(wait=False, cancel_futures=True)
+    deadline = time.monotonic() + timeout_s
+    for process in processes:
+        process.join(max(0.0, deadline - time.monotonic()))
+        if process.is_alive():
+            process.kill()
+            process.join(5.0)
+    pool.shutdown(wait=True)  # the executor's manager thread notices its dead workers and ends

@@ -1,9 +1,11 @@
 """What a running ``millsim serve`` holds: the bus, the live mill and its design process, the run queue and
 the schedule store.
 
-``Runtime.start`` opens everything in dependency order and refuses a bad setting, schedule or taken port
-with one line before uvicorn starts; ``Runtime.close`` stops in reverse order. Tests and benchmarks start
-a ``Runtime`` the same way on ephemeral ports.
+``Runtime.start`` repairs the archives a killed server left unfinished, then opens everything in dependency
+order and refuses a bad setting, schedule or taken port with one line before uvicorn starts;
+``Runtime.close`` stops it all within ``SHUTDOWN_BUDGET_S`` (the design process is killed, not waited for; a
+run still running after ``RUN_STOP_S`` is killed and runs again at the next start), so the deployments' grace
+periods (``deploy/``) cover it. Tests and benchmarks start a ``Runtime`` the same way on ephemeral ports.
 """
 
 from __future__ import annotations
@@ -11,6 +13,7 @@ from __future__ import annotations
 import concurrent.futures as cf
 import logging
 
+from services.archive.repair import repair_archives
 from services.bus.zenoh_bus import ZenohBus
 from services.live.coils import CoilPlan, DesignPool, design_coil
 from services.live.config import LiveConfig
@@ -22,6 +25,10 @@ from services.settings import LIVE_CONTROL_PERIOD_S, Settings, SettingsError
 from services.shipped import schedule_file
 
 _log = logging.getLogger(__name__)
+
+RUN_STOP_S = 5.0  # a run that has not noticed its cancel flag by then is killed (it is re-run at the next start)
+# the most close() takes: the bus drains for up to 2 x 5 s, runs stop within RUN_STOP_S, the rest in a second
+SHUTDOWN_BUDGET_S = 20.0
 
 
 class Runtime:
@@ -43,6 +50,9 @@ class Runtime:
             s.archive_dir.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
             raise SettingsError(f"setting archive_dir={str(s.archive_dir)!r}: cannot create: {exc.strerror}") from None
+        repaired = repair_archives(s.archive_dir)
+        if repaired:
+            _log.warning("repaired %d archive(s) a killed server left unfinished", len(repaired))
         self.store.load()
         self.default_schedule = self.store.add_file(schedule_file(str(s.schedule)))  # a file or a shipped name
         plan = CoilPlan(
@@ -69,7 +79,7 @@ class Runtime:
         self.mill.install_coil(design)
         self.bus.on_setpoint(self.mill.on_bus_setpoint)
         self.bus.serve_state(self.mill.state)
-        self.jobs = RunQueue(s.archive_dir, s.mill, s.workers, s.max_queued_runs)
+        self.jobs = RunQueue(s.archive_dir, s.mill, s.workers, s.max_queued_runs, stop_s=RUN_STOP_S)
         self.jobs.start()
 
     def wait_ready(self, timeout_s: float = 120.0) -> None:
@@ -78,10 +88,12 @@ class Runtime:
         self.jobs.wait_ready(timeout_s)
 
     def close(self) -> None:
+        """Stop everything started, whatever one part does: the design process first, so no coil arrives while
+        the mill finishes its archive."""
         for part, stop in (
+            (self.designer, "shutdown"),
             (self.mill, "close"),
             (self.bus, "close"),
-            (self.designer, "shutdown"),
             (self.jobs, "close"),
         ):
             if part is not None:
@@ -103,4 +115,5 @@ def live_config(s: Settings) -> LiveConfig:
         archive_every=archive_every,
         archive_segment_s=s.live_archive_segment_s,
         archive_keep_bytes=int(s.live_archive_keep_mb * 2**20),
+        coil_design_timeout_s=s.coil_design_timeout_s,
     )

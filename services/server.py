@@ -1,9 +1,19 @@
 """``millsim serve``: settings, then the runtime, then uvicorn on a socket bound before anything starts;
-the runtime closes when uvicorn stops (Ctrl-C, SIGTERM)."""
+the runtime closes when uvicorn stops, on SIGINT (Ctrl-C) and on SIGTERM (docker stop, Kubernetes,
+systemd) alike.
+
+uvicorn handles both signals while it serves, then raises the one it caught again once it has shut down.
+SIGINT's default handler makes that a ``KeyboardInterrupt``, and the runtime's ``close`` runs; SIGTERM's
+would end the process on the spot, leaving the live archive unfinished and the children orphaned. So
+``serve`` installs a handler that turns SIGTERM into ``Stopped`` too, before anything starts (a signal during
+the first coil's design stops the start the same way).
+"""
 
 from __future__ import annotations
 
+import contextlib
 import logging
+import signal
 import socket
 
 import uvicorn
@@ -30,6 +40,26 @@ def bind_socket(host: str, port: int) -> socket.socket:
     return sock
 
 
+class Stopped(Exception):
+    """SIGTERM or SIGINT arrived: stop serving, close the runtime, exit 0."""
+
+
+def _raise_stopped(signum: int, _frame) -> None:
+    raise Stopped(signal.Signals(signum).name)
+
+
+@contextlib.contextmanager
+def stopped_by_signals():
+    """SIGTERM and SIGINT raise ``Stopped`` in the main thread while this block runs (the handlers before it
+    come back after)."""
+    previous = {sig: signal.signal(sig, _raise_stopped) for sig in (signal.SIGTERM, signal.SIGINT)}
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
 def _is_loopback(host: str) -> bool:
     return host in ("localhost", "::1") or host.startswith("127.")
 
@@ -45,6 +75,14 @@ def serve(args) -> None:
     sock = bind_socket(settings.host, settings.port)
     runtime = Runtime(settings)
     try:
+        with stopped_by_signals():
+            _run(settings, runtime, sock)
+    except Stopped as stop:
+        _log.info("millsim: %s received; stopped cleanly", stop)
+
+
+def _run(settings, runtime: Runtime, sock: socket.socket) -> None:
+    try:
         runtime.start()
         _log.info(
             "millsim: REST on http://%s:%d (docs at /docs), zenoh %s %s, mill '%s'",
@@ -57,5 +95,15 @@ def serve(args) -> None:
         config = uvicorn.Config(create_app(settings, runtime), log_level="info", lifespan="on")
         uvicorn.Server(config).run(sockets=[sock])
     finally:
-        runtime.close()
+        with _deaf_to(signal.SIGTERM):  # a second SIGTERM must not cut the archives' close short
+            runtime.close()
         sock.close()
+
+
+@contextlib.contextmanager
+def _deaf_to(sig: int):
+    previous = signal.signal(sig, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(sig, previous)

@@ -109,6 +109,9 @@ spec:
           labels: {app.kubernetes.io/name: millsim, app.kubernetes.io/component: regress}
         spec:
           restartPolicy: Never
+          # SIGTERM first, SIGKILL after this: millsim stops its worker processes and closes its files within
+          # services.runtime.SHUTDOWN_BUDGET_S (20 s)
+          terminationGracePeriodSeconds: 60
           securityContext: {runAsNonRoot: true, runAsUser: 10001, runAsGroup: 65534, fsGroup: 65534}
           containers:
             - name: regress

@@ -136,7 +136,7 @@ def _info_from_scan(path: Path) -> ArchiveInfo:
     metadata: dict[str, dict[str, str]] = {}
     attachments: list[str] = []
     start_ns = end_ns = None
-    for record in _scan_records(path):
+    for record in scan_records(path):
         if isinstance(record, Channel):
             channels[record.id] = record
             counts.setdefault(record.topic, 0)
@@ -151,7 +151,7 @@ def _info_from_scan(path: Path) -> ArchiveInfo:
     return _make_info(path, False, counts, start_ns, end_ns, metadata, attachments)
 
 
-def _scan_records(path: Path) -> Iterator[Any]:
+def scan_records(path: Path) -> Iterator[Any]:
     """Yield records in file order, stopping quietly at the first one that is cut or corrupt."""
     with open(path, "rb") as stream:
         records = StreamReader(stream, validate_crcs=True, record_size_limit=2**31).records
@@ -189,7 +189,7 @@ def iter_messages(path: str | os.PathLike[str], topics: Iterable[str] | None = N
 
 def _iter_scanned_messages(path: Path, wanted: set[str] | None) -> Iterator[ArchivedMessage]:
     channels: dict[int, str] = {}
-    for record in _scan_records(path):
+    for record in scan_records(path):
         if isinstance(record, Channel):
             channels[record.id] = record.topic
         elif isinstance(record, Message):

@@ -14,10 +14,10 @@ import threading
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-from millsim.errors import MillsimError
+from millsim.errors import MillsimError, shown
 from millsim.scenario import parse_scenario
 from millsim.schedule import parse_schedule
-from services.procs import SPAWN, spawn_pool
+from services.procs import SPAWN, spawn_pool, stop_pool
 from services.runs.requests import PreparedRun
 from services.runs.spec import RunOutcome, RunSpec
 from services.runs.worker import execute_run, init_worker, ping
@@ -71,11 +71,12 @@ class RunRecord:
 class RunQueue:
     """The bounded queue of batch runs and the process pool that runs them."""
 
-    def __init__(self, archive_dir: Path, mill: str, workers: int, max_queued: int):
+    def __init__(self, archive_dir: Path, mill: str, workers: int, max_queued: int, stop_s: float = 5.0):
         if max_queued + workers >= CANCEL_SLOTS:
             raise ValueError(f"max_queued_runs + workers must stay below {CANCEL_SLOTS}")
         self.archive_dir = Path(archive_dir)
         self.mill, self.workers, self.max_queued = mill, workers, max_queued
+        self.stop_s = stop_s  # close() kills a worker still running this long after its cancel flag
         self._progress = SPAWN.Queue()
         self._cancel = SPAWN.RawArray("b", CANCEL_SLOTS)
         self._lock = threading.RLock()
@@ -108,13 +109,14 @@ class RunQueue:
         cf.wait(self._warm, timeout=timeout_s)
 
     def close(self) -> None:
-        """Stop: runs still queued or running stay on disk as queued, and resume at the next start."""
+        """Stop: runs still queued or running stay on disk as queued, and resume at the next start. A running
+        run stops at its next progress report, or is killed after ``stop_s``."""
         with self._lock:
             self._closing = True
             for slot in self._slots.values():
                 self._cancel[slot] = 1
         if self._pool is not None:
-            self._pool.shutdown(wait=True, cancel_futures=True)
+            stop_pool(self._pool, self.stop_s)
         self._progress.put(None)
         if self._pump.is_alive():
             self._pump.join()
@@ -146,7 +148,7 @@ class RunQueue:
         with self._lock:
             record = self._records.get(run_id) if RUN_ID.fullmatch(run_id or "") else None
             if record is None:
-                raise UnknownRun(f"run: no run has id '{run_id}'")
+                raise UnknownRun(f"run: no run has id {shown(run_id)}")
             return _copy(record)
 
     def list(self) -> list[RunRecord]:
@@ -165,7 +167,7 @@ class RunQueue:
         with self._lock:
             record = self._records.get(run_id) if RUN_ID.fullmatch(run_id or "") else None
             if record is None:
-                raise UnknownRun(f"run: no run has id '{run_id}'")
+                raise UnknownRun(f"run: no run has id {shown(run_id)}")
             if record.status in FINISHED:
                 del self._records[run_id]
                 for path in (self._archive_file(run_id), self._record_file(run_id)):

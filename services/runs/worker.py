@@ -19,7 +19,6 @@ from millsim.schedule import load_schedule, to_params
 from millsim.sim.engine import Simulation
 from services.archive.reader import archive_info
 from services.archive.writer import ArchiveError, ArchiveWriter
-from services.procs import ignore_interrupts
 from services.runs.run_archive import archive_controllers, archive_result, open_run_archive
 from services.runs.spec import RunOutcome, RunSpec
 from services.shipped import DEFAULT_SCHEDULE
@@ -36,10 +35,10 @@ _cancel_flags = None
 
 
 def init_worker(progress_queue, cancel_flags) -> None:
-    """Worker-process initializer: the channels back to the server, and the simulation stack imported."""
+    """Worker-process initializer (after ``services.procs``'s own): the channels back to the server, and the
+    simulation stack imported."""
     global _progress_queue, _cancel_flags
     _progress_queue, _cancel_flags = progress_queue, cancel_flags
-    ignore_interrupts()
     warm_kernel()
 
 

@@ -13,6 +13,7 @@ import yaml
 from distributed.cli import dask_scheduler, dask_worker
 
 from services.cli import build_parser
+from services.runtime import SHUTDOWN_BUDGET_S
 from tests.conftest import ROOT
 
 DEPLOY = ROOT / "deploy"
@@ -207,3 +208,21 @@ def test_k8s_pods_use_the_compose_image_as_non_root_with_valid_dask_commands(k8s
                 assert dask_scheduler.main.make_context("dask scheduler", c["command"][2:]).params["port"] == "8786"
     workers = next(d for d in k8s if d["kind"] == "Deployment" and d["metadata"]["name"] == "dask-worker")
     assert workers["spec"]["replicas"] >= 2
+
+
+def _seconds(text: str) -> float:
+    number, unit = re.fullmatch(r"(\d+(?:\.\d+)?)\s*(ms|s|min|m)?", str(text).strip()).groups()
+    return float(number) * {"ms": 1e-3, "s": 1.0, None: 1.0, "min": 60.0, "m": 60.0}[unit]
+
+
+def test_every_deployment_stops_with_sigterm_and_waits_longer_than_a_clean_stop_takes(compose, k8s):
+    """docker stop, Kubernetes and systemd send SIGTERM, then SIGKILL after a grace period: it must cover
+    ``Runtime.close`` (archives finished, children stopped), twice over for a loaded machine."""
+    budget = 2 * SHUTDOWN_BUDGET_S
+    service = compose["services"]["millsim"]
+    assert service["stop_signal"] == "SIGTERM" and _seconds(service["stop_grace_period"]) >= budget
+    cron = next(d for d in k8s if d["kind"] == "CronJob")
+    assert cron["spec"]["jobTemplate"]["spec"]["template"]["spec"]["terminationGracePeriodSeconds"] >= budget
+    section = unit("millsim-regress.service")["Service"]
+    assert one(section, "KillSignal") == "SIGTERM" and one(section, "KillMode") == "mixed"
+    assert _seconds(one(section, "TimeoutStopSec")) >= budget
