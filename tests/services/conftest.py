@@ -3,6 +3,7 @@
 
 import json
 import socket
+import subprocess
 import sys
 import threading
 import time
@@ -190,3 +191,82 @@ def telemetry(live_server, zenoh_session):
     poll_until(lambda: looper_keys <= collector.keys(), timeout_s=10, what="telemetry of six loopers")
     yield collector
     subscriber.undeclare()
+
+
+@pytest.fixture(scope="session")
+def hostile_server(tmp_path_factory):
+    """A server for hostile input and fuzzing, apart from the default one: its own mill, one run worker, runs of
+    at most 2 s of simulated time, and coil changes cancelled after 4 s of synthesis."""
+    with running_server(
+        tmp_path_factory.mktemp("hostile-runs"),
+        mill="hostile",
+        workers=1,
+        max_queued_runs=4,
+        max_run_sim_s=2.0,
+        coil_design_timeout_s=4.0,
+    ) as server:
+        yield server
+
+
+PEER_SCRIPT = """
+import sys, time
+period, until = 0.005, time.perf_counter() + float(sys.argv[1])
+print("ready", flush=True)
+due, worst = time.perf_counter(), 0.0
+while due < until:
+    due += period
+    delay = due - time.perf_counter()
+    if delay > 0:
+        time.sleep(delay)
+    worst = max(worst, time.perf_counter() - due)
+print(worst, flush=True)
+"""
+
+LAG_LIMIT_S = 0.020  # issue 12: the mill's lag max over the second after hostile input
+PEER_MARGIN_S = 0.010
+
+
+class LagWindow:
+    """The mill's own lag over the next ``seconds`` (``LiveMill.lag``), beside a bare process that sleeps to the
+    same 5 ms deadlines meanwhile: a late block the bare peer saw too is the machine's, not the input's."""
+
+    def __init__(self, server: Server, seconds: float = 1.0):
+        self.mill = server.runtime.mill
+        self.seconds = seconds
+
+    def __enter__(self):
+        self.peer = subprocess.Popen(
+            [sys.executable, "-c", PEER_SCRIPT, str(self.seconds)], stdout=subprocess.PIPE, text=True
+        )
+        assert self.peer.stdout.readline().strip() == "ready"
+        self.count = self.mill.lag.count
+        return self
+
+    def __exit__(self, *exc):
+        peer_worst_s = float(self.peer.stdout.readline())
+        self.peer.wait(5)
+        self.peer.stdout.close()
+        lags = self.mill.lag.since(self.count)
+        self.mill_worst_s = float(lags.max()) if lags.size else 0.0
+        self.peer_worst_s = peer_worst_s
+        self.blocks = int(lags.size)
+
+    def kept_pace(self) -> bool:
+        return self.mill_worst_s < max(LAG_LIMIT_S, self.peer_worst_s + PEER_MARGIN_S)
+
+    def __str__(self) -> str:
+        return f"lag max {1e3 * self.mill_worst_s:.1f} ms, the bare peer's {1e3 * self.peer_worst_s:.1f} ms"
+
+
+def assert_mill_keeps_pace(server: Server, act, attempts: int = 3) -> list:
+    """Run ``act()`` at the start of a ``LagWindow`` until the mill kept pace over it, at most ``attempts``
+    times (the best of three, as the latency tests take: on a loaded 2-core runner a window may be the
+    machine's); returns what ``act`` returned each time."""
+    windows, results = [], []
+    for _ in range(attempts):
+        with LagWindow(server) as window:
+            results.append(act())
+        windows.append(window)
+        if window.kept_pace():
+            return results
+    raise AssertionError(f"the mill fell behind after each of {attempts} tries: {'; '.join(map(str, windows))}")
