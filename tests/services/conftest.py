@@ -196,14 +196,14 @@ def telemetry(live_server, zenoh_session):
 @pytest.fixture(scope="session")
 def hostile_server(tmp_path_factory):
     """A server for hostile input and fuzzing, apart from the default one: its own mill, one run worker, runs of
-    at most 2 s of simulated time, and coil changes cancelled after 4 s of synthesis."""
+    at most 2 s of simulated time, and coil changes cancelled after 1 s of synthesis."""
     with running_server(
         tmp_path_factory.mktemp("hostile-runs"),
         mill="hostile",
         workers=1,
         max_queued_runs=4,
         max_run_sim_s=2.0,
-        coil_design_timeout_s=4.0,
+        coil_design_timeout_s=1.0,
     ) as server:
         yield server
 
