@@ -84,7 +84,11 @@ def test_a_schedule_that_keeps_faulting_is_given_up_for_the_last_good_one(mill_o
     details = [e["detail"] for e in wait_for(lambda: (lambda f: f if len(f) == 3 else None)(faults_of(events)))]
     assert sum("restarted from the trim" in d for d in details) == 2 and "stopped retrying" in details[-1]
     # the good coil, the diverging one and its two restarts, the good one again: five archives, not hundreds
-    assert len(list((tmp_path / "live").glob("*.mcap"))) == 5
+    # (the telemetry thread opens a coil's archive at its first block: on a loaded runner, a moment later)
+    archives = lambda: list((tmp_path / "live").glob("*.mcap"))
+    wait_for(lambda: len(archives()) >= 5, what="the fifth coil's archive")
+    time.sleep(0.5)
+    assert len(archives()) == 5
 
 
 def test_with_no_good_schedule_to_return_to_the_mill_holds_until_the_next_coil(mill_on_bus, designs, wait_for):
