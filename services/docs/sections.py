@@ -199,6 +199,45 @@ def input_ranges_section() -> Section:
     return Section("input-ranges", render)
 
 
+def soak_section(root: Path) -> Section:
+    """The soak benchmark's figures (``benchmarks/soak.py --record``)."""
+
+    def render() -> str:
+        doc = read_measurement(root, "soak")
+        f = doc["figures"]
+        churn = f["churn"]
+        grown = lambda key, unit: (
+            f"{f[key]['after_warm_up']:g} → {f[key]['end']:g} {unit} (max {f[key]['max']:g}; "
+            f"trend {f[key]['trend_per_h']:+g} {unit}/h)"
+        )
+        rows = [
+            ["minutes under churn", f"{f['minutes']:g}"],
+            [
+                "churn",
+                f"{churn['coil_changes']} coil changes, {churn['setpoints']} setpoints, {churn['runs']} runs, "
+                f"{churn['subscribers']} subscribers, {churn['hostile']} hostile inputs",
+            ],
+            [
+                "lag p50 / p99 / max (ms), the mill's own, per-minute windows",
+                f"{f['lag_p50_ms']:.2f} / {f['lag_p99_ms_median']:.2f} (worst {f['lag_p99_ms_worst']:.1f}) "
+                f"/ {f['lag_max_ms']:.1f}",
+            ],
+            [
+                "lag p50 / p99 / max (ms) of a bare process sleeping to 5 ms deadlines meanwhile",
+                f"{f['peer_lag_p50_ms']:.2f} / {f['peer_lag_p99_ms']:.2f} / {f['peer_lag_max_ms']:.1f}",
+            ],
+            ["samples dropped (fraction)", f"{f['samples_dropped']} ({f['drop_fraction']:.2g})"],
+            ["server RSS after 2 min → end", grown("server_rss_mb", "MB")],
+            ["RSS with its children", grown("family_rss_mb", "MB")],
+            ["open files of the server", grown("open_files", "")],
+            ["archive folder at the end (segments of 300 s, pruned at 200 MB)", f"{f['archive_mb_end']:g} MB"],
+            ["5xx answers; exit after SIGTERM", f"{churn['errors_5xx']}; {f['exit_code']} in {f['stop_s']:g} s"],
+        ]
+        return table(["figure", "measured"], rows) + "\n\n" + provenance(doc)
+
+    return Section("bench:soak", render)
+
+
 def readme_sections(root: Path) -> list[Section]:
     """Every generated region of the README, in the order they appear."""
     schedules, docs = root / "schedules", root / "docs"

@@ -10,7 +10,10 @@ Three kinds of thread touch it, and only one touches the simulation:
   coil's MCAP archive (``segments``); it is fed through a bounded queue, so a slow bus or disk drops (and
   counts) samples instead of stalling the mill;
 * controller synthesis and the trim of a new coil run in a **design process** (``coils.DesignPool``), so
-  neither the GIL nor the CPU of the real-time loop is taken by an LMI solve.
+  neither the GIL nor the CPU of the real-time loop is taken by an LMI solve; a coil change waits there
+  within a timeout and can be cancelled (``coil_change``), a controller switch likewise (``switches``).
+
+A plant that diverges is restarted from its trim, until its schedule faulted too often (``faults``).
 
 Setpoints arrive by REST or Zenoh and go through the same ``LiveMill.request_setpoint``; a refused one
 leaves the mill rolling, changes nothing and is published on ``events`` with its reason. Request threads

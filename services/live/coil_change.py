@@ -10,12 +10,15 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import itertools
+import logging
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 
 from services.live.coils import CoilDesign, CoilPlan, DesignPool, MillBusy, design_coil, failure_reason
 from services.timestamps import utc_now
+
+_log = logging.getLogger(__name__)
 
 
 @dataclass
@@ -31,7 +34,9 @@ class PendingCoil:
 
 
 class CoilChanges:
-    """The coil change waiting for its design; ``lock`` is the mill's, shared with its state snapshot."""
+    """The coil change waiting for its design; ``lock`` is the mill's, shared with its state snapshot.
+    ``on_refused`` is called with that lock held (it must not take it), so that the state shows the change
+    gone and its reason together."""
 
     def __init__(
         self,
@@ -81,22 +86,27 @@ class CoilChanges:
 
     def cancel(self, reason: str = "cancelled by request") -> dict | None:
         """Cancel the waiting coil change (None if there is none); the mill rolls on with the coil it has."""
-        with self._lock:
+        with self._lock:  # the refusal is reported in the same moment the change stops waiting
             pending, self._pending = self._pending, None
+            if pending is not None:
+                self._on_refused(pending.plan, reason)
         if pending is None:
             return None
         if pending.timer is not None:
             pending.timer.cancel()
         if pending.future is not None and not pending.future.done() and isinstance(self._designer, DesignPool):
             self._designer.restart()
-        self._on_refused(pending.plan, reason)
         return pending.public()
 
     def _expire(self, token: int) -> None:
         with self._lock:
             current = self._pending is not None and self._pending.token == token
-        if current:
+        if not current:
+            return
+        try:
             self.cancel(f"its synthesis took longer than {self.timeout_s:g} s (coil_design_timeout_s)")
+        except Exception:  # noqa: BLE001 - a timer thread's exception would be printed and lost
+            _log.exception("cancelling a coil change at its timeout failed")
 
     def _designed(self, future: cf.Future, pending: PendingCoil) -> None:
         with self._lock:
@@ -106,8 +116,7 @@ class CoilChanges:
             design = future.result()
         except (Exception, cf.CancelledError) as exc:  # noqa: BLE001 - reported as an event, the mill rolls on
             with self._lock:
-                if self._pending is pending:
-                    self.finish(pending.token)
-            self._on_refused(pending.plan, failure_reason(exc))
+                if self.finish(pending.token):
+                    self._on_refused(pending.plan, failure_reason(exc))
             return
         self._on_designed(design, pending.token)

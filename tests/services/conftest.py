@@ -251,8 +251,11 @@ class LagWindow:
         self.peer_worst_s = peer_worst_s
         self.blocks = int(lags.size)
 
-    def kept_pace(self) -> bool:
-        return self.mill_worst_s < max(LAG_LIMIT_S, self.peer_worst_s + PEER_MARGIN_S)
+    def kept_pace(self, idle: "LagWindow") -> bool:
+        """Under 20 ms, or no worse (by 10 ms) than the bare peer over the same second, or than the mill itself
+        over the idle second before (the test process hosts three servers, whose threads share one GIL)."""
+        floor = max(self.peer_worst_s, idle.mill_worst_s) + PEER_MARGIN_S
+        return self.mill_worst_s < max(LAG_LIMIT_S, floor)
 
     def __str__(self) -> str:
         return f"lag max {1e3 * self.mill_worst_s:.1f} ms, the bare peer's {1e3 * self.peer_worst_s:.1f} ms"
@@ -261,12 +264,14 @@ class LagWindow:
 def assert_mill_keeps_pace(server: Server, act, attempts: int = 3) -> list:
     """Run ``act()`` at the start of a ``LagWindow`` until the mill kept pace over it, at most ``attempts``
     times (the best of three, as the latency tests take: on a loaded 2-core runner a window may be the
-    machine's); returns what ``act`` returned each time."""
-    windows, results = [], []
+    machine's); each try is compared with an idle window just before it. Returns what ``act`` returned."""
+    tries, results = [], []
     for _ in range(attempts):
+        with LagWindow(server) as idle:
+            pass
         with LagWindow(server) as window:
             results.append(act())
-        windows.append(window)
-        if window.kept_pace():
+        tries.append(f"{window} (idle before: {1e3 * idle.mill_worst_s:.1f} ms)")
+        if window.kept_pace(idle):
             return results
-    raise AssertionError(f"the mill fell behind after each of {attempts} tries: {'; '.join(map(str, windows))}")
+    raise AssertionError(f"the mill fell behind after each of {attempts} tries: {'; '.join(tries)}")

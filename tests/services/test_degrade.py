@@ -148,6 +148,6 @@ def test_a_coil_change_that_synthesizes_too_long_is_cancelled_by_its_timeout(hos
         )
         assert state["last_error"] == f"schedule slow-c: its synthesis took longer than {timeout_s:g} s " + (
             "(coil_design_timeout_s)"
-        )
+        ), json.dumps({k: state[k] for k in ("coil", "schedule", "status", "pending", "last_error")})
         assert state["coil"] == coil and state["rolling"]
         assert json.dumps(state)  # the state stays plain JSON throughout
