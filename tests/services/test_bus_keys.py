@@ -48,6 +48,8 @@ def test_setpoint_parser_inverts_the_builder():
         "millsim/hsm/stand/4/setpoint",
         "/millsim/hsm/looper/4/setpoint",
         "millsim/hsm/looper/04/setpoint",
+        "millsim/hsm/looper/1234567/setpoint",  # no mill has a million loopers; int() of 10^5 digits is slow
+        "millsim/hsm/looper/" + "9" * 100_000 + "/setpoint",
         "millsim/hsm/looper/x/setpoint",
         "millsim/hsm/looper/-1/setpoint",
         "other/hsm/looper/1/setpoint",
