@@ -19,6 +19,7 @@ from services.bus.zenoh_bus import ZenohBus, build_config
 from services.live.coils import CoilPlan, design_coil
 from services.live.config import LiveConfig
 from services.live.mill import LiveMill
+from services.live.pacing import LagStats
 from services.live.segments import prune_archives
 from services.schedule_store import ScheduleStore
 from services.shipped import SCHEDULES_DIR
@@ -357,3 +358,16 @@ def test_a_coil_change_naming_a_looper_the_schedule_lacks_is_refused_before_synt
     assert response.status_code == 422
     assert response.json()["detail"] == "loopers: 9 is not a looper of this mill (1..6)"
     assert client.get("/mill/state").json()["pending"]["schedule"] is None
+
+
+def test_lag_statistics_cover_the_last_window_their_maximum_too():
+    """Issue 12: ``lag_ms.max`` ran from the coil's start, not over the last minute as documented."""
+    lag = LagStats(window=100)
+    lag.add(2.0)  # one stall long ago
+    for _ in range(100):
+        lag.add(0.001)
+    summary = lag.summary_ms()
+    assert summary["max"] == pytest.approx(1.0) and summary["blocks"] == 101
+    count = lag.count
+    lag.add(0.005)
+    assert list(lag.since(count)) == [0.005]
