@@ -43,16 +43,18 @@ class CoilArchives:
             return None
         else:
             part = 1
-        self._close_current(wait=False)
-        self._coil = coil
-        self._archive = self._open(coil, part)
-        self._info = {
-            "path": str(self._archive.path) if self._archive else None,
+        previous = self._archive
+        archive = self._open(coil, part)
+        info = {
+            "path": str(archive.path) if archive else None,
             "coil": coil.number,
             "part": part,
             "segment_start_s": 0.0 if t_s is None else t_s,
         }
-        return self._archive
+        # the next file is open before the previous one goes: state() never sees no archive between two
+        self._coil, self._archive, self._info = coil, archive, info
+        self._close_in_thread(previous, wait=False)
+        return archive
 
     def _open(self, coil: Coil, part: int) -> ArchiveWriter | None:
         try:
@@ -75,6 +77,9 @@ class CoilArchives:
 
     def _close_current(self, wait: bool) -> None:
         archive, self._archive, self._coil = self._archive, None, None
+        self._close_in_thread(archive, wait)
+
+    def _close_in_thread(self, archive: ArchiveWriter | None, wait: bool) -> None:
         if archive is None:
             return
         closer = threading.Thread(

@@ -322,7 +322,7 @@ def test_a_long_coil_is_archived_in_segments_with_no_sample_lost_between_them(ze
         mill.start()
         mill.install_coil(design)
         wait_for(
-            lambda: mill.state()["archive"] and mill.state()["archive"]["part"] >= 4,
+            lambda: (mill.state()["archive"] or {}).get("part", 0) >= 4,
             timeout_s=20,
             what="the fourth segment",
         )
