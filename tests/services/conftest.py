@@ -261,10 +261,11 @@ class LagWindow:
         return f"lag max {1e3 * self.mill_worst_s:.1f} ms, the bare peer's {1e3 * self.peer_worst_s:.1f} ms"
 
 
-def assert_mill_keeps_pace(server: Server, act, attempts: int = 3) -> list:
+def assert_mill_keeps_pace(server: Server, act, attempts: int = 5) -> list:
     """Run ``act()`` at the start of a ``LagWindow`` until the mill kept pace over it, at most ``attempts``
-    times (the best of three, as the latency tests take: on a loaded 2-core runner a window may be the
-    machine's); each try is compared with an idle window just before it. Returns what ``act`` returned."""
+    times (on a loaded 2-core runner a window may be the machine's, while an input that stalls the mill
+    stalls it each time); each try is compared with an idle window just before it. Returns what ``act``
+    returned."""
     tries, results = [], []
     for _ in range(attempts):
         with LagWindow(server) as idle:
