@@ -199,6 +199,14 @@ def input_ranges_section() -> Section:
     return Section("input-ranges", render)
 
 
+def _second_half_trend_per_h(samples: list[dict], key: str) -> float:
+    """Least-squares slope of a soak sample series over the second half of the run, per hour: what is left of
+    a growth once the warm-up (designs, kernels, the archive folder filling to its limit) is over."""
+    half = samples[-1]["t_s"] / 2
+    t, y = np.array([(s["t_s"], s[key]) for s in samples if s["t_s"] >= half], dtype=float).T
+    return float(np.polyfit(t / 3600.0, y, 1)[0])
+
+
 def soak_section(root: Path) -> Section:
     """The soak benchmark's figures (``benchmarks/soak.py --record``)."""
 
@@ -230,6 +238,13 @@ def soak_section(root: Path) -> Section:
             ["server RSS after 2 min → end", grown("server_rss_mb", "MB")],
             ["RSS with its children", grown("family_rss_mb", "MB")],
             ["open files of the server", grown("open_files", "")],
+            [
+                "trend over the second half of the run (server RSS, with children, open files), per hour",
+                " / ".join(
+                    f"{_second_half_trend_per_h(f['samples'], key):+.3g}"
+                    for key in ("server_rss_mb", "family_rss_mb", "open_files")
+                ),
+            ],
             ["archive folder at the end (segments of 300 s, pruned at 200 MB)", f"{f['archive_mb_end']:g} MB"],
             ["5xx answers; exit after SIGTERM", f"{churn['errors_5xx']}; {f['exit_code']} in {f['stop_s']:g} s"],
         ]
@@ -248,4 +263,5 @@ def readme_sections(root: Path) -> list[Section]:
         schedule_check_section(schedules, "medium"),
         *(scenario_section(scenarios, name, docs) for name in ("paper-fig5", "matched-bias", "plantwide-paper")),
         input_ranges_section(),
+        soak_section(root),
     ]
