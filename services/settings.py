@@ -79,6 +79,7 @@ class Settings(BaseSettings):
     max_queued_runs: int = Field(64, ge=1, le=4000)
     max_run_sim_s: float = Field(3600.0, gt=0)
     max_body_bytes: int = Field(1024 * 1024, ge=1024)
+    coil_design_timeout_s: float = Field(120.0, gt=0, le=3600)  # a coil change synthesizing longer is cancelled
     api_token: SecretStr | None = None
     console_rate_hz: float = Field(50.0, gt=0, le=1000)  # frames a second to each browser of the console
     console_queue_frames: int = Field(64, ge=1, le=10000)  # per browser; a stalled one loses its oldest frames

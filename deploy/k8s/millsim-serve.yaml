@@ -39,6 +39,7 @@ spec:
       labels: {app.kubernetes.io/name: millsim, app.kubernetes.io/component: serve}
     spec:
       securityContext: {runAsNonRoot: true, runAsUser: 10001, runAsGroup: 65534}
+      terminationGracePeriodSeconds: 60  # SIGTERM, then this long to finish the archives before SIGKILL
       containers:
         - name: millsim
           image: millsim:0.1.0

@@ -23,7 +23,7 @@ import numpy as np
 
 from millsim.control.cache import cached, content_key
 from millsim.control.pid import PID_SCHEMES, tune_pid
-from millsim.errors import SynthesisError
+from millsim.errors import SynthesisError, shown
 from millsim.physics.linearize import LinearModel
 
 # the weights under eq (24); H has 9 rows (the paper prints 8, see paper-notes)
@@ -214,7 +214,7 @@ def is_plant_wide(name: str) -> bool:
 
 def check_controller_name(name: str) -> str:
     if name not in CONTROLLERS:
-        raise SynthesisError(f"controller: unknown name '{name}'; expected one of {', '.join(CONTROLLERS)}")
+        raise SynthesisError(f"controller: unknown name {shown(name)}; expected one of {', '.join(CONTROLLERS)}")
     return name
 
 

@@ -156,3 +156,57 @@ def _lag_cells(runs: list[dict], window: str) -> str:
     p99 = ", ".join(f"{run[window]['p99_ms']:g}" for run in runs)
     over, blocks = (sum(run[window][k] for run in runs) for k in ("blocks_over_10ms", "blocks"))
     return f"p99 {p99}; max {max(run[window]['max_ms'] for run in runs):g}; {over} of {blocks} over 10 ms"
+
+
+def _second_half_trend_per_h(samples: list[dict], key: str) -> float:
+    """Least-squares slope of a soak sample series over the second half of the run, per hour: what is left of
+    a growth once the warm-up (designs, kernels, the archive folder filling to its limit) is over."""
+    half = samples[-1]["t_s"] / 2
+    t, y = np.array([(s["t_s"], s[key]) for s in samples if s["t_s"] >= half], dtype=float).T
+    return float(np.polyfit(t / 3600.0, y, 1)[0])
+
+
+def soak_section(root: Path) -> Section:
+    """The soak benchmark's figures (``benchmarks/soak.py --record``)."""
+
+    def render() -> str:
+        doc = read_measurement(root, "soak")
+        f = doc["figures"]
+        churn = f["churn"]
+        grown = lambda key, unit: (
+            f"{f[key]['after_warm_up']:g} → {f[key]['end']:g} {unit} (max {f[key]['max']:g}; "
+            f"trend {f[key]['trend_per_h']:+g} {unit}/h)"
+        )
+        rows = [
+            ["minutes under churn", f"{f['minutes']:g}"],
+            [
+                "churn",
+                f"{churn['coil_changes']} coil changes, {churn['setpoints']} setpoints, {churn['runs']} runs, "
+                f"{churn['subscribers']} subscribers, {churn['hostile']} hostile inputs",
+            ],
+            [
+                "lag p50 / p99 / max (ms), the mill's own, per-minute windows",
+                f"{f['lag_p50_ms']:.2f} / {f['lag_p99_ms_median']:.2f} (worst {f['lag_p99_ms_worst']:.1f}) "
+                f"/ {f['lag_max_ms']:.1f}",
+            ],
+            [
+                "lag p50 / p99 / max (ms) of a bare process sleeping to 5 ms deadlines meanwhile",
+                f"{f['peer_lag_p50_ms']:.2f} / {f['peer_lag_p99_ms']:.2f} / {f['peer_lag_max_ms']:.1f}",
+            ],
+            ["samples dropped (fraction)", f"{f['samples_dropped']} ({f['drop_fraction']:.2g})"],
+            ["server RSS after 2 min → end", grown("server_rss_mb", "MB")],
+            ["RSS with its children", grown("family_rss_mb", "MB")],
+            ["open files of the server", grown("open_files", "")],
+            [
+                "trend over the second half of the run (server RSS, with children, open files), per hour",
+                " / ".join(
+                    f"{_second_half_trend_per_h(f['samples'], key):+.3g}"
+                    for key in ("server_rss_mb", "family_rss_mb", "open_files")
+                ),
+            ],
+            ["archive folder at the end (segments of 300 s, pruned at 200 MB)", f"{f['archive_mb_end']:g} MB"],
+            ["5xx answers; exit after SIGTERM", f"{churn['errors_5xx']}; {f['exit_code']} in {f['stop_s']:g} s"],
+        ]
+        return table(["figure", "measured"], rows) + "\n\n" + provenance(doc)
+
+    return Section("bench:soak", render)

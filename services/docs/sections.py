@@ -21,7 +21,9 @@ from services.docs import findings
 from services.docs.bench_sections import (
     console_bench_section,
     plant_design_bench_section,
+    soak_section,
 )
+from services.docs.contract_sections import input_ranges_section
 from services.docs.control_sections import (
     criterion_section,
     delay_check_section,
@@ -102,7 +104,9 @@ def readme_sections(root: Path) -> list[Section]:
         findings.matched_bias_findings(scenarios / "matched-bias.yaml", simulated),
         scenario_section(scenarios, "plantwide-paper"),
         findings.mixed_design_losses(scenarios, simulated),
+        input_ranges_section(),
         console_bench_section(root),
+        soak_section(root),
         plant_synth_section(schedules),
         plantwide_bars_section(schedules, scenarios),
         plantwide_index_section(scenarios),

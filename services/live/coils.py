@@ -17,10 +17,14 @@ from millsim.params import MillParams
 from millsim.runner import check_controller_names, design_looper, design_loopers
 from millsim.scenario import ControllerSet
 from millsim.schedule import Schedule, to_params
-from services.procs import ignore_interrupts, spawn_pool
+from services.procs import spawn_pool, stop_pool
 from services.telemetry import TelemetryKeys
 
 _log = logging.getLogger(__name__)
+
+
+class MillBusy(MillsimError):
+    """The live mill cannot take this command now (not rolling yet, or the same change is synthesizing)."""
 
 
 @dataclass(frozen=True)
@@ -96,15 +100,15 @@ DESIGN_NICENESS = 10
 
 
 def _warm_up(niceness: int = 0) -> None:
-    """The design process's initializer; unpickling it imports this module, and with it the synthesis stack."""
-    ignore_interrupts()
+    """The design process's initializer (signals and parent death are ``services.procs``'s); unpickling it
+    imports this module, and with it the synthesis stack."""
     if niceness:
         os.nice(niceness)
 
 
 class DesignPool:
     """One design process (spawned, so no thread of the server is forked), below the server's priority by
-    ``niceness``; replaced if it dies."""
+    ``niceness``; replaced if it dies or is killed."""
 
     def __init__(self, max_workers: int = 1, niceness: int = DESIGN_NICENESS):
         self._max_workers, self._niceness = max_workers, niceness
@@ -113,7 +117,7 @@ class DesignPool:
 
     def _new(self) -> cf.ProcessPoolExecutor:
         executor = spawn_pool(self._max_workers, initializer=_warm_up, initargs=(self._niceness,))
-        self.warm = executor.submit(_warm_up)  # start the process now, not at the first coil change
+        self.warm = executor.submit(_warm_up)  # import the synthesis stack now, not at the first coil change
         return executor
 
     def submit(self, fn: Callable, *args) -> cf.Future:
@@ -126,9 +130,16 @@ class DesignPool:
                 self._executor = self._new()
                 return self._executor.submit(fn, *args)
 
-    def shutdown(self) -> None:
+    def restart(self) -> None:
+        """Kill the design process and what it was designing (its futures fail), and start a fresh one."""
         with self._lock:
-            self._executor.shutdown(wait=True, cancel_futures=True)
+            old, self._executor = self._executor, self._new()
+        stop_pool(old)
+
+    def shutdown(self) -> None:
+        """Kill the design process: a stopping server never waits for a synthesis."""
+        with self._lock:
+            stop_pool(self._executor)
 
 
 def failure_reason(exc: BaseException) -> str:
@@ -137,4 +148,6 @@ def failure_reason(exc: BaseException) -> str:
         return str(exc)
     if isinstance(exc, cf.CancelledError):
         return "cancelled (the server is stopping)"
+    if isinstance(exc, cf.process.BrokenProcessPool):
+        return "cancelled (its design process was stopped)"
     return f"{type(exc).__name__}: {exc}"

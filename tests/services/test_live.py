@@ -19,6 +19,7 @@ from services.bus.zenoh_bus import ZenohBus, build_config
 from services.live.coils import CoilPlan, design_coil
 from services.live.config import LiveConfig
 from services.live.mill import LiveMill
+from services.live.pacing import LagStats
 from services.live.segments import prune_archives
 from services.schedule_store import ScheduleStore
 from services.settings import LIVE_CONTROLLER
@@ -157,14 +158,12 @@ def test_invalid_setpoints_are_refused_with_the_reason_and_change_nothing(
     response = client.put("/mill/loopers/3/setpoint", json={"theta_deg": 60.0})
     assert response.status_code == 422
     assert response.json()["detail"] == "looper 3: theta_deg=60 is outside its angle range (5, 45) deg"
-    assert (
-        client.put("/mill/loopers/3/setpoint", json={"sigma_mpa": -1})
-        .json()["detail"]
-        .startswith("looper 3: sigma_mpa=-1 is outside (0, ")
+    too_tight = client.put("/mill/loopers/3/setpoint", json={"sigma_mpa": 90.0})
+    assert too_tight.json()["detail"].startswith("looper 3: sigma_mpa=90 is outside (0, ")
+    assert client.put("/mill/loopers/3/setpoint", json={"sigma_mpa": -1}).json()["detail"] == (
+        "sigma_mpa: Input should be greater than 0"
     )
-    assert client.put("/mill/loopers/3/setpoint", json={"theta": 20}).json()["detail"] == (
-        "theta: Extra inputs are not permitted"
-    )
+    assert client.put("/mill/loopers/3/setpoint", json={"theta": 20}).json()["detail"] == "theta: unknown field"
     unknown = client.put("/mill/loopers/9/setpoint", json={"theta_deg": 20})
     assert unknown.status_code == 404
     assert unknown.json()["detail"] == "looper: 9 is not a looper of this mill (1..6)"
@@ -181,7 +180,11 @@ def test_invalid_setpoints_are_refused_with_the_reason_and_change_nothing(
     )
     details = [e["detail"] for e in refused]
     assert "looper 3: theta_deg=60 is outside its angle range (5, 45) deg" in details
-    assert any("not JSON" in d for d in details) and any("'speed' is unknown" in d for d in details)
+    assert (
+        "looper 3: payload: not valid JSON: Expecting property name enclosed in double quotes at line 1 column 2"
+        in (details)
+    )
+    assert "looper 3: speed: unknown field" in details
     assert {e["source"] for e in refused} == {"rest", "zenoh"}
 
     time.sleep(0.1)
@@ -244,7 +247,7 @@ def test_coil_change_synthesizes_then_switches_and_archives_each_coil(live_serve
     during = client.get("/mill/state").json()
     assert during["status"] == "synthesizing" and during["pending"]["schedule"]["name"] == "paper-table2-9mpa"
     assert during["rolling"] and during["coil"] == before["coil"]  # the old coil rolls on meanwhile
-    assert client.put("/mill/schedule", json={"schedule_id": "paper-table2"}).status_code == 409
+    assert client.put("/mill/schedule", json={"schedule_name": "paper-table2"}).status_code == 409
     state = next_coil_rolling(client, before, wait_for, timeout_s=90)
     assert state["schedule"]["name"] == "paper-table2-9mpa"
     # MPa -> Pa -> MPa is exact for most values, not all: the same tension to the last digits
@@ -325,7 +328,7 @@ def test_a_long_coil_is_archived_in_segments_with_no_sample_lost_between_them(ze
         mill.start()
         mill.install_coil(design)
         wait_for(
-            lambda: mill.state()["archive"] and mill.state()["archive"]["part"] >= 4,
+            lambda: (mill.state()["archive"] or {}).get("part", 0) >= 4,
             timeout_s=20,
             what="the fourth segment",
         )
@@ -357,7 +360,7 @@ def test_pruning_deletes_the_oldest_archives_and_never_the_open_one(tmp_path):
 
 
 def test_a_coil_change_naming_a_looper_the_schedule_lacks_is_refused_before_synthesis(client):
-    response = client.put("/mill/schedule", json={"schedule_id": "paper-table2", "loopers": {"9": "hinf"}})
+    response = client.put("/mill/schedule", json={"schedule_name": "paper-table2", "loopers": {"9": "hinf"}})
     assert response.status_code == 422
     assert response.json()["detail"] == "loopers: 9 is not a looper of this mill (1..6)"
     assert client.get("/mill/state").json()["pending"]["schedule"] is None
@@ -482,7 +485,7 @@ def test_records_given_back_to_the_engine_never_corrupt_a_sample(zenoh_endpoint,
 
 def test_a_coil_change_to_a_plant_wide_design_designs_all_loopers_together(live_server, client, wait_for):
     before = client.get("/mill/state").json()
-    response = client.put("/mill/schedule", json={"schedule_id": "thin", "controller": "plant-ismc-h2hinf"})
+    response = client.put("/mill/schedule", json={"schedule_name": "thin", "controller": "plant-ismc-h2hinf"})
     assert response.status_code == 202, response.text
     state = next_coil_rolling(client, before, wait_for, timeout_s=110)
     assert state["schedule"]["name"] == "thin"
@@ -495,8 +498,21 @@ def test_a_coil_change_to_a_plant_wide_design_designs_all_loopers_together(live_
 
 
 def test_plant_wide_designs_of_two_criteria_are_refused_before_synthesis(client):
-    body = {"schedule_id": "paper-table2", "controller": "plant-hinf", "loopers": {"3": "plant-h2hinf"}}
+    body = {"schedule_name": "paper-table2", "controller": "plant-hinf", "loopers": {"3": "plant-h2hinf"}}
     response = client.put("/mill/schedule", json=body)
     assert response.status_code == 422
     assert "plant-wide designs of different criteria (plant-h2hinf, plant-hinf)" in response.json()["detail"]
     assert client.get("/mill/state").json()["pending"]["schedule"] is None
+
+
+def test_lag_statistics_cover_the_last_window_their_maximum_too():
+    """Issue 12: ``lag_ms.max`` ran from the coil's start, not over the last minute as documented."""
+    lag = LagStats(window=100)
+    lag.add(2.0)  # one stall long ago
+    for _ in range(100):
+        lag.add(0.001)
+    summary = lag.summary_ms()
+    assert summary["max"] == pytest.approx(1.0) and summary["blocks"] == 101
+    count = lag.count
+    lag.add(0.005)
+    assert list(lag.since(count)) == [0.005]
