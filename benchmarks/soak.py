@@ -21,7 +21,6 @@ import argparse
 import json
 import os
 import random
-import re
 import signal
 import socket
 import subprocess
@@ -37,6 +36,8 @@ import psutil
 
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
+
+from services.server import banner_ports  # noqa: E402 - after the path, so a checkout runs without an install
 
 SCHEDULES = ("medium", "thin", "thick", "paper-table2")
 SAMPLE_S = 10.0
@@ -114,7 +115,7 @@ class Soak:
         with open(self.log, "wb") as out:
             self.server = subprocess.Popen(argv, stdout=out, stderr=subprocess.STDOUT, env=env, cwd=REPO)
         deadline = time.monotonic() + 180
-        while not (found := re.findall(r"REST on http://127\.0\.0\.1:(\d+)", self.log.read_text())):
+        while not (found := banner_ports(self.log.read_text())):
             if self.server.poll() is not None or time.monotonic() > deadline:
                 raise SystemExit(f"millsim serve did not start:\n{self.log.read_text()[-2000:]}")
             time.sleep(0.2)

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import re
 import signal
 import socket
 import sys
@@ -108,6 +109,18 @@ class _AnnouncingServer(uvicorn.Server):
         await super().startup(sockets)
         if self.started:
             print(self._text, file=sys.stderr, flush=True)
+
+
+_CONSOLE_LINE = re.compile(r"^  console    http://\S+?:(\d+)/$", re.MULTILINE)
+
+
+def banner_ports(text: str) -> list[int]:
+    """The ports of every start's banner in a log of ``millsim serve`` (for tools that start it on port 0).
+
+    >>> banner_ports("millsim is rolling mill 'hsm'. Open:\\n  console    http://127.0.0.1:41234/\\n")
+    [41234]
+    """
+    return [int(port) for port in _CONSOLE_LINE.findall(text)]
 
 
 def banner(settings, runtime: Runtime, port: int) -> str:

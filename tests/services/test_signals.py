@@ -3,7 +3,6 @@ Kubernetes, systemd) stops it as cleanly as Ctrl-C, and after ``kill -9`` no chi
 repairs every archive, so the standard mcap reader opens them all."""
 
 import os
-import re
 import signal
 import subprocess
 import sys
@@ -18,6 +17,7 @@ from mcap.reader import make_reader
 
 from services.archive.reader import archive_info
 from services.runtime import SHUTDOWN_BUDGET_S
+from services.server import banner_ports
 from tests.services.conftest import free_endpoint, poll_until
 
 pytestmark = [pytest.mark.service, pytest.mark.timeout(300)]
@@ -76,8 +76,8 @@ def _port_in(log: Path, start: int, process: subprocess.Popen) -> int | None:
     """The port this start logged (the log is shared with earlier starts, from byte ``start`` on)."""
     text = log.read_bytes()[start:].decode(errors="replace")
     assert process.poll() is None, text[-3000:]
-    found = re.findall(r"REST on http://127\.0\.0\.1:(\d+)", text)
-    return int(found[-1]) if found else None
+    found = banner_ports(text)
+    return found[-1] if found else None
 
 
 def _gone(pids: list[int]) -> bool:
