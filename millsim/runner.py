@@ -112,7 +112,7 @@ def run_scenario(
     n_total = int(round(scenario.duration_s / scenario.control_period_s))
     events = sorted(scenario.events, key=lambda e: e.time_s)
     blocks, dists, log = [], [], []
-    for k_stop, event in _segments(events, n_total, scenario.control_period_s):
+    for k_stop, event in _segments(events, scenario):
         while sim.k < k_stop and sim.status == kernel.OK:
             k1 = min(k_stop, sim.k + BLOCK_PERIODS)
             dist = table.block(sim.k, k1)
@@ -129,8 +129,8 @@ def run_scenario(
             sim, table = _start_coil(scenario, p, controller_set, options, seed, k0=sim.k)
             log.append({"t_s": sim.t_s, **event.model_dump()})
         elif event is not None:
-            log.append(_apply_event(sim, event, options))
-    return _assemble(sim, blocks, dists, log)
+            log.append(apply_event(sim, event, options))
+    return assemble_result(sim, blocks, dists, log)
 
 
 def _start_coil(
@@ -150,14 +150,21 @@ def _start_coil(
     return sim, DisturbanceTable(scenario, p, sim.op, seed)
 
 
-def _segments(events, n_total, period):
+def event_period(event, scenario: Scenario) -> int:
+    """The control period at which a run of ``scenario`` applies ``event`` (at the end at the latest)."""
+    n_total = int(round(scenario.duration_s / scenario.control_period_s))
+    return min(n_total, int(round(event.time_s / scenario.control_period_s)))
+
+
+def _segments(events, scenario: Scenario):
     """(period index to run up to, event to apply there) pairs, ending with the end of the run."""
     for ev in events:
-        yield min(n_total, int(round(ev.time_s / period))), ev
-    yield n_total, None
+        yield event_period(ev, scenario), ev
+    yield int(round(scenario.duration_s / scenario.control_period_s)), None
 
 
-def _apply_event(sim: Simulation, ev, options) -> dict:
+def apply_event(sim: Simulation, ev, options) -> dict:
+    """Apply a scenario event (not a coil change) to ``sim``; the entry of the run's event log."""
     if ev.kind == "setpoint":
         sim.set_setpoint(ev.looper, _opt(ev.theta_deg, DEG), _opt(ev.sigma_mpa, MPA))
     elif ev.kind == "controller":
@@ -173,7 +180,8 @@ def _apply_event(sim: Simulation, ev, options) -> dict:
     return {"t_s": sim.t_s, **ev.model_dump()}
 
 
-def _assemble(sim: Simulation, blocks: list[Block], dists: list[np.ndarray], log: list[dict]) -> SimResult:
+def assemble_result(sim: Simulation, blocks: list[Block], dists: list[np.ndarray], log: list[dict]) -> SimResult:
+    """The SimResult of a run from its Blocks, the disturbances at their samples and its event log."""
     lay, p = sim.layout, sim.params
     cat = lambda attr: np.concatenate([getattr(b, attr) for b in blocks]) if blocks else np.empty((0,))
     x, u, d = cat("x"), cat("u"), np.concatenate(dists)

@@ -123,6 +123,15 @@ class BatchSimulation:
         unless the last one was given back, ``release_records``); their references (``theta_ref`` ...) are
         read-only rows of one copy of the values during the block.
         """
+        lanes = self.advance_lanes(dist)
+        return [
+            member_block(lanes.member_views(b), b % lanes.width, lanes.member_periods(b), sim.bank, False)
+            for b, sim in enumerate(self.members)
+        ]
+
+    def advance_lanes(self, dist: np.ndarray) -> "LaneBlock":
+        """``advance_with``, its records given chunk by chunk with the member lane first instead of a Block per
+        member: what a consumer that reduces many members at once reads (``millsim.kpi_stream``)."""
         n_periods = dist.shape[0]
         if dist.shape[1:] != (self.layout.n_disturbances, self.n_members):
             raise ScenarioError(
@@ -142,14 +151,36 @@ class BatchSimulation:
             status,
             done,
         )
-        blocks, views = [], {}  # views: a chunk's lane_records, by (chunk, records), shared by its members
-        for b, sim in enumerate(self.members):
-            ks = recorded_periods(sim.k, int(done[b]), self.record_every)
-            c, lane = divmod(b, self.arrays.width)
-            if (c, ks.size) not in views:
-                views[c, ks.size] = lane_records(rec, self.arrays, c, ks.size)
-            blocks.append(member_block(views[c, ks.size], lane, ks, sim.bank, tile_references=False))
-            sim.k += int(done[b])
-            sim.status = int(status[b])
+        ks = recorded_periods(self.k, n_periods, self.record_every)
+        counts = np.array([recorded_periods(self.k, int(d), self.record_every).size for d in done], dtype=np.int64)
+        chunks = [lane_records(rec, self.arrays, c, ks.size) for c in range(rec.shape[0])]
+        for sim, periods, code in zip(self.members, done, status):
+            sim.k += int(periods)
+            sim.status = int(code)
         self.k += n_periods
-        return blocks
+        return LaneBlock(self.arrays.width, ks, counts, chunks)
+
+
+@dataclass(frozen=True)
+class LaneBlock:
+    """One advance of a batch as the kernel recorded it, chunk by chunk with the member lane first.
+
+    ``chunks[c]`` holds the ``lane_records`` views (x, u, u0, u1, s) of members ``c * width`` to
+    ``c * width + width - 1``, each (width, count, ...); ``k`` (count,) are the periods the advance recorded
+    and ``counts[b]`` how many of them member ``b`` recorded: all of them, fewer if it stopped during the
+    advance, none if it had stopped before. The views hold the record buffer like Blocks do.
+    """
+
+    width: int
+    k: np.ndarray
+    counts: np.ndarray
+    chunks: list[tuple[np.ndarray, ...]]
+
+    def member_views(self, b: int) -> tuple[np.ndarray, ...]:
+        """The chunk views that hold member ``b``, cut to the records it made (index them with ``b % width``)."""
+        count = int(self.counts[b])
+        return tuple(v[:, :count] for v in self.chunks[b // self.width])
+
+    def member_periods(self, b: int) -> np.ndarray:
+        """The periods member ``b`` recorded."""
+        return self.k[: self.counts[b]]

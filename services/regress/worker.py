@@ -18,8 +18,8 @@ import numpy as np
 
 from millsim.control.base import ControllerOptions
 from millsim.errors import MillsimError
+from millsim.health import strip_break_reason, strip_break_tension_pa
 from millsim.kpi import run_kpis
-from millsim.physics.flow_stress import PLANE_STRAIN_FACTOR
 from millsim.runner import build_mill, design_looper, run_scenario
 from millsim.scenario import Scenario
 from millsim.schedule import Schedule
@@ -28,9 +28,6 @@ from millsim.units import DEG, MPA
 from services.regress.results import CaseResult, DesignOutcome, Traces
 
 MAX_TRACE_POINTS = 800
-# A strip pulled to its flow stress between two stands necks and tears; the deformation resistance K is
-# the plane-strain flow stress, so the flow stress is K / (2 / sqrt 3).
-FLOW_STRESS_PER_RESISTANCE = 1 / PLANE_STRAIN_FACTOR
 
 
 @dataclass(frozen=True)
@@ -128,10 +125,7 @@ def run_health(r: SimResult, flow_stress_pa: np.ndarray) -> tuple[str, str]:
     over = r.sigma_pa >= flow_stress_pa
     if over.any():
         k, j = np.argwhere(over)[0]
-        return "strip-break", (
-            f"strip break: looper {r.looper_numbers[j]} tension {r.sigma_pa[k, j] / MPA:.1f} MPa "
-            f"at t = {r.t_s[k]:.3f} s reached the flow stress {flow_stress_pa[j] / MPA:.1f} MPa"
-        )
+        return "strip-break", strip_break_reason(r.looper_numbers[j], r.sigma_pa[k, j], r.t_s[k], flow_stress_pa[j])
     return "ok", ""
 
 
@@ -146,10 +140,7 @@ def kpi_health(kpis: dict) -> tuple[str, str]:
 def _flow_stress_limits_pa(case) -> np.ndarray:
     """Per looper, the lower flow stress of its two stands, over every coil the run rolls."""
     mills = [build_mill(case.scenario, s) for s in (case.schedule, *case.coil_schedules.values())]
-    limits = [
-        np.minimum(p.stands.deformation_resistance_pa[:-1], p.stands.deformation_resistance_pa[1:]) for p in mills
-    ]
-    return np.min(limits, axis=0) * FLOW_STRESS_PER_RESISTANCE
+    return np.min([strip_break_tension_pa(p) for p in mills], axis=0)
 
 
 def decimated_traces(r: SimResult) -> Traces:

@@ -1,0 +1,164 @@
+"""Runs of scenarios on one BatchSimulation: the nightly regression's cases that share a mill, and sweep members.
+
+``drive_batch`` steps a batch through its members' scenario events, as ``run_scenario`` steps one
+simulation: up to each event in blocks of ``BLOCK_PERIODS``, the event applied to the members it belongs
+to, a member that stopped (slack, diverged) hearing of no further event. ``run_together`` runs several
+``RunRequest`` s that way and gives each its ``SimResult``, the one ``run_scenario`` gives it alone: a
+member's trajectory in a batch is its trajectory alone (``tests/sim/test_batch.py``), and block boundaries
+change nothing (``tests/test_batch_runner.py`` compares the KPIs).
+"""
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from millsim.control.base import ControllerOptions
+from millsim.errors import ScenarioError
+from millsim.physics.trim import trim_mill
+from millsim.runner import (
+    BLOCK_PERIODS,
+    DEFAULT_OPTIONS,
+    apply_event,
+    assemble_result,
+    build_mill,
+    check_events,
+    design_loopers,
+    event_period,
+    scenario_options,
+)
+from millsim.scenario import ControllerSet, Event, Scenario
+from millsim.schedule import Schedule
+from millsim.signals import DisturbanceTable
+from millsim.sim import kernel
+from millsim.sim.batch import BatchMember, BatchSimulation, LaneBlock
+from millsim.sim.engine import Block, member_block
+from millsim.sim.result import SimResult
+
+Disturbances = Callable[[int, int], np.ndarray]  # (k0, k1) -> (k1 - k0, n_disturbances, n_members), SI
+OnAdvance = Callable[[int, np.ndarray, LaneBlock], None]  # (k0, dist, lanes) after every advance
+ApplyEvent = Callable[[int, Event], None]  # (member, event) at the event's period
+
+
+@dataclass(frozen=True)
+class RunRequest:
+    """What ``run_scenario`` takes: a scenario on a schedule under one controller set, with one noise seed."""
+
+    scenario: Scenario
+    schedule: Schedule
+    controller_set: ControllerSet
+    seed: int
+    options: ControllerOptions = DEFAULT_OPTIONS
+
+
+def drive_batch(
+    batch: BatchSimulation,
+    disturbances: Disturbances,
+    events: Sequence[Sequence[Event]],
+    n_total: int,
+    event_periods: Sequence[Sequence[int]],
+    on_advance: OnAdvance,
+    apply_event: ApplyEvent,
+) -> None:
+    """Advance ``batch`` to period ``n_total``, member ``b`` meeting ``events[b]`` (in time order) at
+    ``event_periods[b]``, in blocks of at most ``BLOCK_PERIODS`` that end at every member's events."""
+    stops = sorted({k for periods in event_periods for k in periods} | {n_total})
+    due = [list(zip(periods, evs)) for periods, evs in zip(event_periods, events)]
+    for k_stop in stops:
+        while batch.k < k_stop and batch.running.any():
+            k0 = batch.k
+            dist = disturbances(k0, min(k_stop, k0 + BLOCK_PERIODS))
+            on_advance(k0, dist, batch.advance_lanes(dist))
+        for b, sim in enumerate(batch.members):
+            while due[b] and due[b][0][0] == k_stop:
+                _, event = due[b].pop(0)
+                if sim.status == kernel.OK:
+                    apply_event(b, event)
+
+
+def check_together(requests: Sequence[RunRequest]) -> None:
+    """Refuse runs that cannot share one batch: engine settings or durations that differ, coil changes."""
+    first = requests[0].scenario
+    for i, r in enumerate(requests):
+        s = r.scenario
+        if s.coil_change_schedules():
+            raise ScenarioError(f"runs.{i}: a coil change restarts the run on another mill; run it alone")
+        for name in ("control_period_s", "substeps", "record_every", "duration_s"):
+            if getattr(s, name) != getattr(first, name):
+                raise ScenarioError(f"runs.{i}: {name}={getattr(s, name)} differs from the first run's")
+
+
+@dataclass
+class TogetherRuns:
+    """The requests of ``run_together`` as members of one batch, ready to be driven through their events."""
+
+    batch: BatchSimulation
+    tables: list[DisturbanceTable]
+    options: list[ControllerOptions]
+    events: list[list[Event]]  # each member's, in time order
+    periods: list[list[int]]  # the periods they happen at
+    n_total: int
+
+    @classmethod
+    def of(cls, requests: Sequence[RunRequest]) -> "TogetherRuns":
+        """Each request's mill, controllers (designed as ``run_scenario`` designs them) and disturbances."""
+        check_together(requests)
+        first = requests[0].scenario
+        members, tables, options = [], [], []
+        for r in requests:
+            p = build_mill(r.scenario, r.schedule)
+            check_events(r.scenario, p)
+            options.append(scenario_options(r.scenario, r.options))
+            tables.append(DisturbanceTable(r.scenario, p, trim_mill(p), r.seed))
+            controllers = design_loopers(p, r.controller_set, options[-1])
+            members.append(
+                BatchMember(p, controllers, tables[-1], r.scenario.speed_cascade, r.scenario.control_delay_periods)
+            )
+        batch = BatchSimulation(
+            members, period_s=first.control_period_s, substeps=first.substeps, record_every=first.record_every
+        )
+        events = [sorted(r.scenario.events, key=lambda e: e.time_s) for r in requests]
+        periods = [[event_period(e, r.scenario) for e in evs] for r, evs in zip(requests, events)]
+        n_total = int(round(first.duration_s / first.control_period_s))
+        return cls(batch, tables, options, events, periods, n_total)
+
+    def drive(self, on_advance: OnAdvance) -> list[list[dict]]:
+        """Run every member to the end (``drive_batch``); the event log of each."""
+        logs: list[list[dict]] = [[] for _ in self.events]
+
+        def apply(b: int, event: Event) -> None:
+            logs[b].append(apply_event(self.batch.members[b], event, self.options[b]))
+
+        dist = _stacked(self.tables, self.batch)
+        drive_batch(self.batch, dist, self.events, self.n_total, self.periods, on_advance, apply)
+        return logs
+
+
+def run_together(requests: Sequence[RunRequest]) -> list[SimResult]:
+    """The ``SimResult`` of each request, as ``run_scenario`` gives it, from one BatchSimulation."""
+    runs = TogetherRuns.of(requests)
+    members = runs.batch.members
+    blocks: list[list[Block]] = [[] for _ in members]
+    dists: list[list[np.ndarray]] = [[] for _ in members]
+
+    def keep(k0: int, dist: np.ndarray, lanes: LaneBlock) -> None:
+        for b, sim in enumerate(members):
+            ks = lanes.member_periods(b)
+            blocks[b].append(member_block(lanes.member_views(b), b % lanes.width, ks, sim.bank))
+            dists[b].append(dist[ks - k0, :, b])
+
+    logs = runs.drive(keep)
+    return [assemble_result(sim, blocks[b], dists[b], logs[b]) for b, sim in enumerate(members)]
+
+
+def _stacked(tables: Sequence[DisturbanceTable], batch: BatchSimulation) -> Disturbances:
+    """The members' disturbances side by side; a member that stopped gets zeros (it does not move)."""
+
+    def block(k0: int, k1: int) -> np.ndarray:
+        dist = np.zeros((k1 - k0, batch.layout.n_disturbances, batch.n_members))
+        for b, (sim, table) in enumerate(zip(batch.members, tables)):
+            if sim.status == kernel.OK:
+                dist[:, :, b] = table.block(k0, k1)
+        return dist
+
+    return block

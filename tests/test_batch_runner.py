@@ -1,0 +1,60 @@
+"""Runs that share a batch give what they give alone: ``run_together`` against ``run_scenario``, bit for bit."""
+
+from dataclasses import fields
+
+import numpy as np
+import pytest
+
+from millsim.batch_runner import RunRequest, run_together
+from millsim.errors import ScenarioError
+from millsim.runner import run_scenario
+from millsim.scenario import load_scenario
+from millsim.schedule import load_schedule
+from tests.conftest import SCENARIOS, SCHEDULES
+
+pytestmark = pytest.mark.slow
+
+
+def _shortened(name: str, duration_s: float):
+    scenario = load_scenario(SCENARIOS / f"{name}.yaml")
+    events = [e for e in scenario.events if e.time_s <= duration_s]
+    return scenario.model_copy(update={"duration_s": duration_s, "events": events})
+
+
+def _requests():
+    """Different scenarios, events, controller sets and seeds on one mill: setpoint steps, an angle sensor lost
+    (different events at different times), the paper's disturbances with two seeds."""
+    schedule = load_schedule(SCHEDULES / "paper-table2.yaml")
+    steps = _shortened("setpoint-steps-paper-table2", 5.5)
+    sensor = _shortened("angle-sensor-loss-paper-table2", 5.5)
+    noise = _shortened("paper-disturbances-paper-table2", 5.5)
+    chosen = [(steps, "hinf", 0), (steps, "ismc-h2hinf", 0), (sensor, "ismc-hinf", 0), (noise, "hinf", 0)]
+    chosen.append((noise, "hinf", 1))
+    return [
+        RunRequest(s, schedule, next(c for c in s.controller_sets() if c.label == label), seed)
+        for s, label, seed in chosen
+    ]
+
+
+def test_runs_together_equal_their_runs_alone():
+    requests = _requests()
+    together = run_together(requests)
+    for r, got in zip(requests, together):
+        want = run_scenario(r.scenario, r.schedule, r.controller_set, r.seed, r.options)
+        for f in fields(want):
+            a, b = getattr(got, f.name), getattr(want, f.name)
+            if isinstance(b, np.ndarray):
+                np.testing.assert_array_equal(a, b, err_msg=f"{r.scenario.name} {r.controller_set.label}: {f.name}")
+            else:
+                assert a == b, f.name
+        assert want.ok and want.t_s.size == 550
+    assert len(together[0].events) == 2 and len(together[2].events) == 1  # each heard its own events only
+    # the runs differ from each other: the comparison is not of one trajectory five times
+    assert len({float(r.sigma_pa[-1, 3]) for r in together}) == len(requests)
+
+
+def test_runs_that_cannot_share_a_batch_are_refused():
+    requests = _requests()
+    other = requests[0].scenario.model_copy(update={"record_every": 1})
+    with pytest.raises(ScenarioError, match=r"^runs\.1: record_every=1 differs from the first run's$"):
+        run_together([requests[0], RunRequest(other, requests[0].schedule, requests[0].controller_set, 0)])
