@@ -59,16 +59,25 @@ def drive_batch(
     event_periods: Sequence[Sequence[int]],
     on_advance: OnAdvance,
     apply_event: ApplyEvent,
+    release_records: bool = False,
+    block_periods: int = BLOCK_PERIODS,
 ) -> None:
     """Advance ``batch`` to period ``n_total``, member ``b`` meeting ``events[b]`` (in time order) at
-    ``event_periods[b]``, in blocks of at most ``BLOCK_PERIODS`` that end at every member's events."""
+    ``event_periods[b]``, in blocks of at most ``block_periods`` that end at every member's events.
+
+    ``release_records``: ``on_advance`` keeps nothing of the records, so each advance's buffer goes back to the
+    engine once it has returned (``BatchSimulation.release_records``) and the next advance writes into it."""
     stops = sorted({k for periods in event_periods for k in periods} | {n_total})
     due = [list(zip(periods, evs)) for periods, evs in zip(event_periods, events)]
     for k_stop in stops:
         while batch.k < k_stop and batch.running.any():
             k0 = batch.k
-            dist = disturbances(k0, min(k_stop, k0 + BLOCK_PERIODS))
-            on_advance(k0, dist, batch.advance_lanes(dist))
+            dist = disturbances(k0, min(k_stop, k0 + block_periods))
+            lanes = batch.advance_lanes(dist)
+            on_advance(k0, dist, lanes)
+            del lanes
+            if release_records:
+                batch.release_records()
         for b, sim in enumerate(batch.members):
             while due[b] and due[b][0][0] == k_stop:
                 _, event = due[b].pop(0)
@@ -122,12 +131,15 @@ class TogetherRuns:
         n_total = int(round(first.duration_s / first.control_period_s))
         return cls(batch, tables, options, events, periods, n_total)
 
-    def drive(self, on_advance: OnAdvance) -> list[list[dict]]:
-        """Run every member to the end (``drive_batch``); the event log of each."""
+    def drive(self, on_advance: OnAdvance, after_event: Callable[[int], None] | None = None) -> list[list[dict]]:
+        """Run every member to the end (``drive_batch``); the event log of each. ``after_event(b)`` hears of every
+        event applied to member b."""
         logs: list[list[dict]] = [[] for _ in self.events]
 
         def apply(b: int, event: Event) -> None:
             logs[b].append(apply_event(self.batch.members[b], event, self.options[b]))
+            if after_event is not None:
+                after_event(b)
 
         dist = _stacked(self.tables, self.batch)
         drive_batch(self.batch, dist, self.events, self.n_total, self.periods, on_advance, apply)

@@ -165,7 +165,8 @@ def schedule_hash(schedule: Schedule) -> str:
     return hashlib.sha256(canonical.encode()).hexdigest()
 
 
-def _stand_resistances_pa(s: Schedule) -> np.ndarray:
+def stand_resistances_pa(s: Schedule) -> np.ndarray:
+    """Every stand's deformation resistance K, as given or from its temperature (the flow-stress model), Pa."""
     exit_mm = np.array([st.exit_thickness_mm for st in s.stands])
     entry_mm = np.concatenate(([s.strip.entry_thickness_mm], exit_mm[:-1]))
     # no-slip strip speed from mass flow, only for the flow-stress strain rate
@@ -196,7 +197,7 @@ def to_params(s: Schedule) -> MillParams:
             tuple(e.name for e in st),
             col(st, "exit_thickness_mm", MM),
             col(st, "work_roll_radius_m"),
-            _stand_resistances_pa(s),
+            stand_resistances_pa(s),
             col(st, "asr_time_constant_s"),
             col(st, "max_roll_speed_m_s"),
         ),

@@ -3,7 +3,8 @@
 ``DisturbanceTable.block(k0, k1)`` returns the SI disturbance vector of every control period in
 ``[k0, k1)``, laid out as ``millsim.physics.mill.Layout``. Noise is drawn once per channel from a
 generator seeded by ``(seed, disturbance index, target index)``, so any block is the same whichever
-order or process asks for it.
+order or process asks for it. ``DisturbanceBatch`` gives the blocks of many tables of one scenario (the
+members of a sweep) side by side, the same values at a fraction of the cost.
 """
 
 from collections.abc import Callable
@@ -34,7 +35,31 @@ class _Channel:
     columns: list[int]  # one signal added to each of these columns
     start_s: float
     clock_origin_s: float  # the time at which the signal's own clock reads 0 (start_s, or 0 if absolute)
-    values: Callable[[np.ndarray], np.ndarray]  # the signal's clock -> SI value
+    signal: Callable[[np.ndarray], np.ndarray]  # the signal's clock -> value in the channel's unit
+    scale: float  # SI per unit of the channel
+    kind: str  # the signal's kind
+
+    def values(self, tau: np.ndarray) -> np.ndarray:
+        """The signal at its clock readings ``tau``, SI."""
+        return self.scale * self.signal(tau)
+
+    def active(self, t: np.ndarray) -> int:
+        """The first of the ascending times ``t`` at which the channel acts: the active periods are a tail."""
+        return int(np.searchsorted(t, self.start_s - 1e-12))
+
+
+@dataclass(frozen=True)
+class _HeldNoise:
+    """Uniform noise ``held`` value by value, each for ``sample_period_s`` of the signal's clock."""
+
+    held: np.ndarray
+    sample_period_s: float
+
+    def indices(self, tau: np.ndarray) -> np.ndarray:
+        return np.minimum((tau / self.sample_period_s).astype(int), self.held.size - 1)
+
+    def __call__(self, tau: np.ndarray) -> np.ndarray:
+        return self.held[self.indices(tau)]
 
 
 class DisturbanceTable:
@@ -42,6 +67,7 @@ class DisturbanceTable:
 
     def __init__(self, scenario: Scenario, p: MillParams, op: OperatingPoint, seed: int):
         self.layout = layout_of(p)
+        self.scenario = scenario
         self.period_s = scenario.control_period_s
         self.channels = [
             ch
@@ -53,10 +79,56 @@ class DisturbanceTable:
         t = np.arange(k0, k1) * self.period_s
         out = np.zeros((k1 - k0, self.layout.n_disturbances))
         for ch in self.channels:
-            first = int(np.searchsorted(t, ch.start_s - 1e-12))  # t ascends: the active periods are a tail
+            first = ch.active(t)
             if first < t.size:
                 out[first:, ch.columns] += ch.values(t[first:] - ch.clock_origin_s)[:, None]
         return out
+
+
+class DisturbanceBatch:
+    """The blocks of several ``DisturbanceTable`` s of one scenario side by side, the values their ``block`` gives.
+
+    The tables differ in their seeds and mills; a signal that depends on neither (constant, sine, ramp) is
+    computed once for all of them, and the noise of every table is taken from their stacked sequences in one
+    step. Each entry adds its channels in the order its own table does, so the sums are the same to the bit.
+    """
+
+    def __init__(self, tables: list[DisturbanceTable]):
+        first = tables[0]
+        for i, table in enumerate(tables):
+            same = table.scenario == first.scenario and table.layout == first.layout
+            if not same or len(table.channels) != len(first.channels):
+                raise ScenarioError(f"tables.{i}: not a table of the first one's scenario on the same mill layout")
+        self.tables, self.layout, self.period_s = tables, first.layout, first.period_s
+        self._noise = {
+            c: np.stack([_held(t.channels[c]) for t in tables])
+            for c, ch in enumerate(first.channels)
+            if isinstance(ch.signal, _HeldNoise)
+        }
+
+    def block(self, k0: int, k1: int) -> np.ndarray:
+        """The disturbances of periods ``k0 <= k < k1`` of every table, (k1 - k0, n_disturbances, n_tables)."""
+        t = np.arange(k0, k1) * self.period_s
+        out = np.zeros((k1 - k0, self.layout.n_disturbances, len(self.tables)))
+        for c, ch in enumerate(self.tables[0].channels):
+            first = ch.active(t)
+            if first == t.size:
+                continue
+            tau = t[first:] - ch.clock_origin_s
+            if ch.kind in SAME_ON_EVERY_TARGET:
+                values = np.broadcast_to(ch.values(tau)[:, None], (tau.size, len(self.tables)))
+            elif isinstance(ch.signal, _HeldNoise):
+                values = ch.scale * self._noise[c][:, ch.signal.indices(tau)].T
+            else:
+                values = np.column_stack([table.channels[c].values(tau) for table in self.tables])
+            for column in ch.columns:
+                out[first:, column, :] += values
+        return out
+
+
+def _held(ch: _Channel) -> np.ndarray:
+    assert isinstance(ch.signal, _HeldNoise)  # the channel of the first table's noise channel
+    return ch.signal.held
 
 
 def _targets(index: int, dist: Disturbance, p: MillParams) -> list[int]:
@@ -101,15 +173,12 @@ def _compile(index, dist, scenario, p, op, layout, seed) -> list[_Channel]:
                 [_column(layout, dist.channel, target) for target in group],
                 dist.start_s,
                 dist.start_s if dist.time_origin == "start" else 0.0,
-                _scaled(fn, scale),
+                fn,
+                scale,
+                dist.signal.kind,
             )
         )
     return channels
-
-
-def _scaled(signal: Callable[[np.ndarray], np.ndarray], scale: float) -> Callable[[np.ndarray], np.ndarray]:
-    """``signal``, in the channel's unit, as SI values."""
-    return lambda tau: scale * signal(tau)
 
 
 def _signal(dist: Disturbance, target: int, scenario: Scenario, p: MillParams, op: OperatingPoint, rng):
@@ -119,8 +188,9 @@ def _signal(dist: Disturbance, target: int, scenario: Scenario, p: MillParams, o
     if sig.kind == "sine":
         return lambda tau: sig.amplitude * np.sin(sig.frequency_rad_s * tau + sig.phase_rad)
     if sig.kind == "noise":
-        held = rng.uniform(sig.low, sig.high, int(scenario.duration_s / sig.sample_period_s) + 2)
-        return lambda tau: held[np.minimum((tau / sig.sample_period_s).astype(int), held.size - 1)]
+        return _HeldNoise(
+            rng.uniform(sig.low, sig.high, int(scenario.duration_s / sig.sample_period_s) + 2), sig.sample_period_s
+        )
     if sig.kind == "ramp":
         return lambda tau: sig.rate_per_s * np.minimum(tau, sig.duration_s)
     stand = target if dist.channel not in LOOPER_CHANNELS else None

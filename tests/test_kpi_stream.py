@@ -20,7 +20,9 @@ def _streamed(requests: list[RunRequest]) -> tuple[KpiAccumulator, TogetherRuns]
     batch = runs.batch
     acc = KpiAccumulator([sim.params for sim in batch.members], requests[0].scenario.window_start_s())
     banks = [sim.bank for sim in batch.members]
-    runs.drive(lambda k0, dist, lanes: acc.add(lanes, dist, k0, batch.period_s, banks))
+    runs.drive(
+        lambda k0, dist, lanes: acc.add(lanes, dist, k0, batch.period_s, banks), lambda b: acc.references_changed()
+    )
     return acc, runs
 
 

@@ -17,6 +17,7 @@ import json
 import os
 from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, field, replace
+from functools import cached_property
 from importlib import metadata
 from pathlib import Path
 from types import MappingProxyType
@@ -81,8 +82,9 @@ class LooperController:
     gamma_opt: float | None = None
     details: dict = field(default_factory=dict)
 
-    @property
+    @cached_property
     def G(self) -> np.ndarray:
+        """B+, computed once (every run and every batch member of a design packs it)."""
         return np.linalg.pinv(self.B)
 
     def summary(self) -> dict:

@@ -17,6 +17,7 @@ import numpy as np
 from millsim.control.base import LooperController
 from millsim.errors import ScenarioError
 from millsim.params import MillParams
+from millsim.physics.trim import trim_mill
 from millsim.sim import kernel
 from millsim.sim.engine import Block, EngineArrays, Simulation, lane_records, member_block, recorded_periods
 from millsim.sim.tables import check_same_mill
@@ -61,6 +62,15 @@ class BatchSimulation:
     ):
         if not members:
             raise ScenarioError("members: a batch needs at least one member")
+        trims: dict[int, tuple] = {}  # members often share mills (a sweep's controllers, the nominal set-up)
+
+        def trim_of(p: MillParams | None):
+            if p is None:
+                return None
+            if id(p) not in trims:
+                trims[id(p)] = (p, trim_mill(p))  # p kept, so its id is not reused while the dict lives
+            return trims[id(p)][1]
+
         self.members = [
             Simulation(
                 m.params,
@@ -71,6 +81,7 @@ class BatchSimulation:
                 record_every=record_every,
                 control_delay_periods=m.control_delay_periods,
                 setup_params=m.setup_params,
+                trims=(trim_of(m.params), trim_of(m.setup_params)),
             )
             for m in members
         ]
@@ -152,13 +163,14 @@ class BatchSimulation:
             done,
         )
         ks = recorded_periods(self.k, n_periods, self.record_every)
-        counts = np.array([recorded_periods(self.k, int(d), self.record_every).size for d in done], dtype=np.int64)
+        ceil = lambda k: -(-k // self.record_every)
+        counts = ceil(self.k + done) - ceil(self.k)  # the multiples of record_every in [k, k + done)
         chunks = [lane_records(rec, self.arrays, c, ks.size) for c in range(rec.shape[0])]
         for sim, periods, code in zip(self.members, done, status):
             sim.k += int(periods)
             sim.status = int(code)
         self.k += n_periods
-        return LaneBlock(self.arrays.width, ks, counts, chunks)
+        return LaneBlock(self.arrays.width, ks, counts, chunks, rec)
 
 
 @dataclass(frozen=True)
@@ -168,13 +180,15 @@ class LaneBlock:
     ``chunks[c]`` holds the ``lane_records`` views (x, u, u0, u1, s) of members ``c * width`` to
     ``c * width + width - 1``, each (width, count, ...); ``k`` (count,) are the periods the advance recorded
     and ``counts[b]`` how many of them member ``b`` recorded: all of them, fewer if it stopped during the
-    advance, none if it had stopped before. The views hold the record buffer like Blocks do.
+    advance, none if it had stopped before. ``records`` is the buffer itself, (n_chunks, n_rec, record_size *
+    width) in the kernel's layout (``kernel._record``), for compiled consumers. Both hold the buffer like Blocks do.
     """
 
     width: int
     k: np.ndarray
     counts: np.ndarray
     chunks: list[tuple[np.ndarray, ...]]
+    records: np.ndarray
 
     def member_views(self, b: int) -> tuple[np.ndarray, ...]:
         """The chunk views that hold member ``b``, cut to the records it made (index them with ``b % width``)."""

@@ -174,14 +174,17 @@ class Simulation:
         record_every: int = 1,
         control_delay_periods: int = 0,
         setup_params: MillParams | None = None,
+        trims: tuple[OperatingPoint, OperatingPoint | None] | None = None,
     ):
         if len(controllers) != p.n_loopers:
             raise ScenarioError(f"controllers: {len(controllers)} given for {p.n_loopers} loopers")
         if setup_params is not None:
             check_same_mill(p, setup_params, "setup_params")
         self.params, self.setup_params = p, setup_params
+        # the trims of p and setup_params, from a caller that has them already (a batch whose members share mills)
+        op, self._setup_op = trims or (trim_mill(p), None if setup_params is None else trim_mill(setup_params))
         self.layout = layout_of(p)
-        self.op = trim_mill(p)
+        self.op = op
         self.controllers = list(controllers)
         self.period_s, self.substeps, self.record_every = period_s, substeps, record_every
         self.k = 0
@@ -233,7 +236,7 @@ class Simulation:
 
     def feedforward(self) -> OperatingPoint:
         """The operating point the feed-forward comes from: the trim of ``setup_params``, or of the plant."""
-        return self.op if self.setup_params is None else trim_mill(self.setup_params)
+        return self.op if self._setup_op is None else self._setup_op
 
     @property
     def t_s(self) -> float:
@@ -282,6 +285,7 @@ class Simulation:
         p = apply_setpoint(self.params, number, theta_rad, sigma_pa)
         if self.setup_params is not None:
             self.setup_params = apply_setpoint(self.setup_params, number, theta_rad, sigma_pa)
+            self._setup_op = trim_mill(self.setup_params)
         self.params, self.op = p, trim_mill(p)
         ff = self.feedforward()
         self.bank.theta_ref[:] = p.loopers.theta_ref_rad

@@ -51,6 +51,10 @@ def pack_plant(p: MillParams) -> np.ndarray:
     return plant
 
 
+# the controller table's slots by name, looked up once (a Bank is made for every run and every batch member)
+_BANK_SPANS = {name: slots.BANK.span(name) for name, _ in slots.BANK.slots}
+
+
 class Bank:
     """The looper controllers of one mill: named views of its controller table.
 
@@ -65,13 +69,13 @@ class Bank:
         self.table = table
 
         def matrices(slot: str, shape: tuple[int, int]) -> np.ndarray:
-            span = slots.BANK.span(slot)
+            span = _BANK_SPANS[slot]
             view = table[span.start : span.stop, :m].T.reshape((m, *shape))
             assert np.shares_memory(view, table)  # splitting an axis never copies
             return view
 
         def row(slot: str, columns: int = m) -> np.ndarray:
-            return table[slots.BANK.span(slot).start, :columns]
+            return table[_BANK_SPANS[slot].start, :columns]
 
         self.gain, self.g_proj = matrices("gain", (2, 7)), matrices("g_proj", (2, 7))
         self.ga, self.gb = matrices("ga", (2, 7)), matrices("gb", (2, 2))  # from set_controller
@@ -91,8 +95,9 @@ class Bank:
             controller.rho,
             controller.epsilon,
         )
-        self.g_proj[j] = controller.G
-        self.ga[j], self.gb[j] = controller.G @ controller.A, controller.G @ controller.B
+        G = controller.G  # a pseudo-inverse: once
+        self.g_proj[j] = G
+        self.ga[j], self.gb[j] = G @ controller.A, G @ controller.B
 
 
 def check_delay_periods(periods) -> int:
