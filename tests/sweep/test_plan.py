@@ -93,8 +93,8 @@ def test_a_temperature_stand_varies_its_resistance_from_the_flow_stress_model():
         ),
         (
             ["stands.exit_thickness_mm=±40%"],
-            r"^vary: stands\.exit_thickness_mm\.factor=0\.6 makes the schedule invalid: stand F1: exit_thickness_mm=12 is a "
-            r"reduction of 62\.5 %, above the 60 % limit$",
+            r"^vary: stands\.exit_thickness_mm\.factor=0\.6 makes the schedule invalid: stand F1: "
+            r"exit_thickness_mm=12 is a reduction of 62\.5 %, above the 60 % limit$",
         ),
         (
             ["loopers.theta_ref_deg=10..50"],
@@ -113,7 +113,8 @@ def test_a_corner_of_two_fields_together_is_checked():
     vary = ["exit_speed_m_s=5..16", "stands.F7.max_roll_speed_m_s=13..30"]
     with pytest.raises(
         ScenarioError,
-        match=r"^vary: the corner exit_speed_m_s=16, stands\.F7\.max_roll_speed_m_s=13 makes the schedule invalid: stand F7: roll",
+        match=r"^vary: the corner exit_speed_m_s=16, stands\.F7\.max_roll_speed_m_s=13 makes the schedule invalid: "
+        r"stand F7: roll",
     ):
         _plan(vary, scenario="nominal-paper-table2")
 
