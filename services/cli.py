@@ -108,6 +108,12 @@ def cmd_docs(args) -> None:
         sys.exit(1)
 
 
+def cmd_sweep(args) -> None:
+    from services.sweep.command import sweep_command
+
+    sweep_command(args)
+
+
 def cmd_regress(args) -> None:
     from services.regress.run import regress
 
@@ -178,6 +184,25 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--check", action="store_true", help="compare with the README instead; exit 1 if it drifted")
     p.add_argument("--root", default=".", help="the checkout whose README.md and docs/ are written")
     p.set_defaults(func=cmd_docs)
+
+    p = sub.add_parser("sweep", help="robustness sweep: a scenario's members on perturbed plants, on the batch engine")
+    p.add_argument("target", help="a sweep definition (file, or shipped name) or a scenario (with --vary)")
+    p.add_argument(
+        "--vary",
+        action="append",
+        metavar="FIELD=SPEC",
+        help="what varies (repeat): stands.deformation_resistance_mpa=±20%%, stands.*.FIELD (one draw per stand), "
+        "loopers.4.inertia_kg_m2=+-15%%, strip.youngs_modulus_mpa=±30%%, loopers.theta_ref_deg=±2, "
+        "stands.asr_time_constant_s=0.02..0.08, control_delay_periods=0..2; replaces the definition's",
+    )
+    p.add_argument("--samples", type=int, help="members (Latin hypercube); default the definition's, or 100")
+    p.add_argument("--controllers", nargs="+", help="default: the definition's, else the scenario's")
+    p.add_argument("--seed", type=int, help="the sweep's seed (draws and noise)")
+    p.add_argument("--dask", metavar="tcp://HOST:8786")
+    p.add_argument("--workers", type=int, help="local pool processes (default: all cores)")
+    p.add_argument("--report", metavar="DIR", help="write summary.json, members.csv and index.html there")
+    p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    p.set_defaults(func=cmd_sweep)
 
     p = sub.add_parser("regress", help="nightly plant-wide regression")
     p.add_argument("dirs", nargs="*", default=[str(SCENARIOS_DIR)])

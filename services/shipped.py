@@ -18,6 +18,7 @@ from pathlib import Path
 
 SCHEDULES_DIR = Path(str(resources.files("services") / "schedules")).resolve()
 SCENARIOS_DIR = SCHEDULES_DIR / "scenarios"
+SWEEPS_DIR = SCHEDULES_DIR / "sweeps"
 BASELINES_DIR = SCHEDULES_DIR / "baselines"
 DEFAULT_SCHEDULE = SCHEDULES_DIR / "paper-table2.yaml"
 _NAME = re.compile(r"^[A-Za-z0-9_.\-]+$")  # a name, never a path: a request must not reach other files
@@ -34,6 +35,14 @@ def find_schedule(name: str) -> Path | None:
     if not _NAME.fullmatch(name or "") or file_name not in schedule_names():
         return None
     return SCHEDULES_DIR / file_name
+
+
+def find_shipped(directory: Path, name: str) -> Path | None:
+    """The shipped file of ``directory`` called ``name`` (``paper-k-e`` or ``paper-k-e.yaml``), or None."""
+    file_name = name if name.endswith((".yaml", ".yml")) else f"{name}.yaml"
+    if not _NAME.fullmatch(name or "") or not (directory / file_name).is_file():
+        return None
+    return directory / file_name
 
 
 def schedule_file(ref: str) -> Path:

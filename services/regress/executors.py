@@ -1,11 +1,12 @@
-"""Where the batch runs: the embedded local process pool, or an existing Dask distributed cluster.
+"""Where a batch runs: the embedded local process pool, an existing Dask distributed cluster, or this process.
 
-Both take the same module-level functions of ``services.regress.worker`` and hand back futures with
-``result()``; ``wait_any`` blocks until at least one of them is done. Neither holds any physics.
+All take the same module-level functions (``services.regress.worker``, ``millsim.sweep.members.run_group``)
+and hand back futures with ``result()``; ``wait_any`` blocks until at least one of them is done. None holds
+any physics.
 """
 
 import os
-from concurrent.futures import FIRST_COMPLETED, wait
+from concurrent.futures import FIRST_COMPLETED, Future, wait
 
 from millsim.errors import MillsimError
 from services.procs import spawn_pool
@@ -72,6 +73,35 @@ class DaskCluster:
 
     def close(self) -> None:
         self._client.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+class InProcess:
+    """Runs each task at once, in this process, as it is submitted (a run worker, the docs build, small tests)."""
+
+    workers = 1
+
+    def describe(self) -> str:
+        return "this process"
+
+    def submit(self, fn, arg) -> Future:
+        future: Future = Future()
+        try:
+            future.set_result(fn(arg))
+        except Exception as exc:  # noqa: BLE001 - delivered through the future, as a pool would
+            future.set_exception(exc)
+        return future
+
+    def wait_any(self, futures) -> set:
+        return set(futures)
+
+    def close(self) -> None:
+        pass
 
     def __enter__(self):
         return self
