@@ -78,6 +78,7 @@ class Settings(BaseSettings):
     workers: int = Field(default_factory=_default_workers, ge=1, le=64)
     max_queued_runs: int = Field(64, ge=1, le=4000)
     max_run_sim_s: float = Field(3600.0, gt=0)
+    max_sweep_sim_s: float = Field(1e6, gt=0)  # members x controllers x duration of one sweep, simulated seconds
     max_body_bytes: int = Field(1024 * 1024, ge=1024)
     api_token: SecretStr | None = None
     console_rate_hz: float = Field(50.0, gt=0, le=1000)  # frames a second to each browser of the console

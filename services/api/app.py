@@ -15,7 +15,7 @@ from fastapi.responses import JSONResponse
 
 from millsim.errors import MillsimError
 from services.api.offline_docs import install_offline_docs
-from services.api.routes import catalog, mill, probes, reports, runs, schedules
+from services.api.routes import catalog, mill, probes, reports, runs, schedules, sweeps
 from services.console.routes import install_console
 from services.live.mill import MillBusy
 from services.runs.queue import QueueFull, UnknownRun
@@ -59,6 +59,7 @@ def create_app(settings: Settings, runtime: Runtime | None = None) -> FastAPI:
     app.include_router(schedules.router)
     app.include_router(mill.router)
     app.include_router(runs.router)
+    app.include_router(sweeps.router)
     for router in (probes.router, catalog.router, reports.router):
         app.include_router(router)
     install_offline_docs(app)

@@ -5,6 +5,7 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from millsim.control.base import CONTROLLERS
+from millsim.sweep.definition import MAX_SAMPLES, MAX_SEED
 from services.settings import LIVE_CONTROLLER
 
 ControllerName = Literal[CONTROLLERS]  # type: ignore[valid-type]
@@ -180,6 +181,36 @@ class RunPublic(BaseModel):
     kpis: dict[str, Any] | None = Field(description="compare_controllers report: KPIs per controller set")
     channels: dict[str, int] = Field(description="archive topic -> message count")
     archive_url: str | None
+
+
+# --- robustness sweeps -----------------------------------------------------------------------------------
+
+
+class SweepCreate(_Request):
+    """A sweep by name (a file of schedules/sweeps/) or inline (its scenario a shipped one), with overrides."""
+
+    sweep: str | dict[str, Any] = Field(description="a shipped sweep's name, or a definition as in schedules/sweeps/")
+    schedule: str | None = Field(
+        None, description="stored schedule id or schedules/ file name; default: the scenario's own"
+    )
+    vary: list[str] | None = Field(None, min_length=1, max_length=64, description="FIELD=SPEC, replaces the sweep's")
+    samples: int | None = Field(None, ge=1, le=MAX_SAMPLES, strict=True, description="members of the hypercube")
+    controllers: list[str] | None = Field(None, min_length=1, max_length=16, description="replaces the sweep's")
+    seed: int | None = Field(None, ge=0, le=MAX_SEED, strict=True, description="draws and noise")
+
+
+class SweepPublic(BaseModel):
+    id: str
+    status: Literal["queued", "running", "done", "failed", "cancelled"]
+    progress: float
+    sweep: str
+    created_utc: str
+    started_utc: str | None
+    finished_utc: str | None
+    message: str
+    summary: dict[str, Any] | None = Field(description="the JSON of millsim sweep --json, once done")
+    report_url: str | None = Field(description="the HTML report, once done")
+    members_url: str | None = Field(description="the CSV of every member and controller, once done")
 
 
 # --- probes and catalog ----------------------------------------------------------------------------------

@@ -10,17 +10,17 @@ import math
 import os
 import re
 import secrets
+import shutil
 import threading
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from millsim.errors import MillsimError
-from millsim.scenario import parse_scenario
-from millsim.schedule import parse_schedule
 from services.procs import SPAWN, spawn_pool
 from services.runs.requests import PreparedRun
-from services.runs.spec import RunOutcome, RunSpec
-from services.runs.worker import execute_run, init_worker, ping
+from services.runs.spec import RunOutcome
+from services.runs.sweep_job import PreparedSweep
+from services.runs.worker import init_worker, ping
 from services.timestamps import utc_now
 
 _log = logging.getLogger(__name__)
@@ -30,6 +30,7 @@ FINISHED = ("done", "failed", "cancelled")
 CANCEL_SLOTS = 8192  # > max_queued_runs + workers, so two live runs never share a cancel flag
 MAX_ATTEMPTS = 3  # a run whose worker process dies is resubmitted, up to this many times in all
 RUN_ID = re.compile(r"^[0-9a-f]{16}$")
+PREPARED = {"run": PreparedRun, "sweep": PreparedSweep}  # a record's kind -> how it is rebuilt and run
 
 
 class QueueFull(MillsimError):
@@ -61,9 +62,10 @@ class RunRecord:
     channels: dict = field(default_factory=dict)
     attempts: int = 0
     version: int = 0  # bumped on every change, for the progress stream
+    kind: str = "run"  # run (a scenario's variants, archived as MCAP) or sweep (a robustness sweep, its report)
 
     def public(self) -> dict:
-        out = {k: v for k, v in asdict(self).items() if k not in ("request", "version", "attempts")}
+        out = {k: v for k, v in asdict(self).items() if k not in ("request", "version", "attempts", "kind")}
         out["archive_rate_hz"] = self.request.get("archive_rate_hz")
         return out
 
@@ -123,7 +125,7 @@ class RunQueue:
 
     # --- requests --------------------------------------------------------------------------------------
 
-    def submit(self, prepared: PreparedRun) -> RunRecord:
+    def submit(self, prepared: PreparedRun | PreparedSweep) -> RunRecord:
         """Accept a validated run, persist it and queue it; ``QueueFull`` when ``max_queued`` wait already."""
         with self._lock:
             queued = sum(1 for r in self._records.values() if r.status == "queued")
@@ -134,42 +136,52 @@ class RunQueue:
                 id=secrets.token_hex(8),
                 status="queued",
                 created_utc=utc_now(),
-                scenario=prepared.scenario.name,
-                request=prepared.request(),
+                scenario=prepared.name,
+                request={**prepared.request(), "kind": prepared.kind},
+                kind=prepared.kind,
             )
             self._records[record.id] = record
             self._persist(record)
             self._dispatch(record, prepared)
             return _copy(record)
 
-    def get(self, run_id: str) -> RunRecord:
+    def get(self, run_id: str, kind: str = "run") -> RunRecord:
         with self._lock:
             record = self._records.get(run_id) if RUN_ID.fullmatch(run_id or "") else None
-            if record is None:
-                raise UnknownRun(f"run: no run has id '{run_id}'")
+            if record is None or record.kind != kind:
+                raise UnknownRun(f"{kind}: no {kind} has id '{run_id}'")
             return _copy(record)
 
-    def list(self) -> list[RunRecord]:
+    def list(self, kind: str = "run") -> list[RunRecord]:
         with self._lock:
-            return [_copy(r) for r in sorted(self._records.values(), key=lambda r: r.created_utc)]
+            records = [r for r in self._records.values() if r.kind == kind]
+            return [_copy(r) for r in sorted(records, key=lambda r: r.created_utc)]
 
     def archive_path(self, run_id: str) -> Path:
         record = self.get(run_id)
-        path = self._archive_file(run_id)
+        path = self._output(record)
         if record.status != "done" or not path.is_file():
             raise UnknownRun(f"run {run_id}: no archive (status {record.status})")
         return path
 
-    def cancel_or_delete(self, run_id: str) -> RunRecord | None:
+    def sweep_file(self, sweep_id: str, name: str) -> Path:
+        """A file of a finished sweep's report (index.html, members.csv, summary.json)."""
+        record = self.get(sweep_id, "sweep")
+        path = self._output(record) / name
+        if record.status != "done" or not path.is_file():
+            raise UnknownRun(f"sweep {sweep_id}: no {name} (status {record.status})")
+        return path
+
+    def cancel_or_delete(self, run_id: str, kind: str = "run") -> RunRecord | None:
         """Cancel a queued or running run (returns it); forget a finished one and its archive (returns None)."""
         with self._lock:
             record = self._records.get(run_id) if RUN_ID.fullmatch(run_id or "") else None
-            if record is None:
-                raise UnknownRun(f"run: no run has id '{run_id}'")
+            if record is None or record.kind != kind:
+                raise UnknownRun(f"{kind}: no {kind} has id '{run_id}'")
             if record.status in FINISHED:
                 del self._records[run_id]
-                for path in (self._archive_file(run_id), self._record_file(run_id)):
-                    path.unlink(missing_ok=True)
+                _remove(self._output(record))
+                self._record_file(run_id).unlink(missing_ok=True)
                 return None
             self._finish(record, RunOutcome("cancelled", "cancelled by request"))
             slot = self._slots.get(run_id)
@@ -186,35 +198,24 @@ class RunQueue:
 
     # --- dispatch and bookkeeping ----------------------------------------------------------------------
 
-    def _dispatch(self, record: RunRecord, prepared: PreparedRun) -> None:
+    def _dispatch(self, record: RunRecord, prepared: PreparedRun | PreparedSweep) -> None:
         slot = self._next_slot
         self._next_slot = (self._next_slot + 1) % CANCEL_SLOTS
         self._cancel[slot] = 0
-        spec = RunSpec(
-            record.id,
-            slot,
-            prepared.scenario,
-            prepared.schedule,
-            prepared.schedule_document,
-            prepared.schedule_id,
-            self.mill,
-            str(self._archive_file(record.id)),
-            prepared.archive_rate_hz,
-            prepared.coil_schedules,
-        )
+        fn, spec = prepared.job(record.id, slot, self.mill, self._output(record))
         record.attempts += 1
         try:
-            future = self._pool.submit(execute_run, spec)
+            future = self._pool.submit(fn, spec)
         except cf.process.BrokenProcessPool:
             _log.warning("run worker pool broken; starting a new one")
             self._pool.shutdown(wait=False)
             self._pool = self._new_pool()
-            future = self._pool.submit(execute_run, spec)
+            future = self._pool.submit(fn, spec)
         self._slots[record.id] = slot
         self._futures[record.id] = future
         future.add_done_callback(lambda f, run_id=record.id, p=prepared: self._done(run_id, p, f))
 
-    def _done(self, run_id: str, prepared: PreparedRun, future: cf.Future) -> None:
+    def _done(self, run_id: str, prepared: PreparedRun | PreparedSweep, future: cf.Future) -> None:
         with self._lock:
             record = self._records.get(run_id)
             if self._futures.get(run_id) is future:
@@ -236,7 +237,7 @@ class RunQueue:
             else:
                 self._finish(record, future.result())
 
-    def _retry(self, record: RunRecord, prepared: PreparedRun) -> None:
+    def _retry(self, record: RunRecord, prepared: PreparedRun | PreparedSweep) -> None:
         if record.attempts >= MAX_ATTEMPTS:
             self._finish(record, RunOutcome("failed", f"its worker process died {record.attempts} times"))
             return
@@ -252,13 +253,14 @@ class RunQueue:
             record.kpis, record.channels, record.progress = outcome.kpis, outcome.channels, 1.0
             self._mean_wall_s = 0.8 * self._mean_wall_s + 0.2 * outcome.wall_s
         else:
-            self._archive_file(record.id).unlink(missing_ok=True)
+            _remove(self._output(record))
         self._touch(record)
 
     def _discard_archive_of_unfinished(self, run_id: str, record: RunRecord | None) -> None:
         # a run cancelled (or deleted) while its worker finished it anyway leaves no archive behind
         if record is None or record.status != "done":
-            self._archive_file(run_id).unlink(missing_ok=True)
+            for kind in PREPARED.values():
+                _remove(kind.output(self.archive_dir, run_id))
 
     def _touch(self, record: RunRecord) -> None:
         record.version += 1
@@ -291,8 +293,9 @@ class RunQueue:
     def _record_file(self, run_id: str) -> Path:
         return self.archive_dir / f"{run_id}.json"
 
-    def _archive_file(self, run_id: str) -> Path:
-        return self.archive_dir / f"{run_id}.mcap"
+    def _output(self, record: RunRecord) -> Path:
+        """What a run writes: its MCAP archive, or a sweep's report directory."""
+        return PREPARED[record.kind].output(self.archive_dir, record.id)
 
     def _persist(self, record: RunRecord) -> None:
         path = self._record_file(record.id)
@@ -315,17 +318,7 @@ class RunQueue:
                 if record.status in FINISHED:
                     continue
                 try:
-                    req = record.request
-                    coils = req.get("coil_documents", {})
-                    prepared = PreparedRun(
-                        parse_scenario(req["scenario"]),
-                        parse_schedule(req["schedule_document"]),
-                        req["schedule_document"],
-                        req["schedule_id"],
-                        req["archive_rate_hz"],
-                        {name: parse_schedule(doc) for name, doc in coils.items()},
-                        coils,
-                    )
+                    prepared = PREPARED[record.kind].from_request(record.request)
                 except (MillsimError, KeyError) as exc:
                     self._finish(record, RunOutcome("failed", f"cannot resume after restart: {exc}"))
                     continue
@@ -336,3 +329,10 @@ class RunQueue:
 
 def _copy(record: RunRecord) -> RunRecord:
     return RunRecord(**asdict(record))
+
+
+def _remove(path: Path) -> None:
+    if path.is_dir():
+        shutil.rmtree(path, ignore_errors=True)
+    else:
+        path.unlink(missing_ok=True)

@@ -14,8 +14,10 @@ from millsim.errors import MillsimError, ScenarioError
 from millsim.physics.trim import trim_mill
 from millsim.runner import build_mill, check_events, seeds_of
 from millsim.scenario import load_scenario, parse_scenario
+from millsim.schedule import parse_schedule
 from millsim.signals import DisturbanceTable
 from services.runs.run_archive import archive_stride
+from services.runs.spec import RunSpec
 from services.shipped import SCENARIOS_DIR
 
 
@@ -31,6 +33,12 @@ class PreparedRun:
     coil_schedules: dict = field(default_factory=dict)  # name -> Schedule, for coil-change events
     coil_documents: dict = field(default_factory=dict)  # the same by name, as documents
 
+    kind = "run"  # what the queue's records call it (``PreparedSweep`` is the other kind)
+
+    @property
+    def name(self) -> str:
+        return self.scenario.name
+
     def request(self) -> dict:
         return {
             "scenario": self.scenario.model_dump(mode="json"),
@@ -39,6 +47,42 @@ class PreparedRun:
             "archive_rate_hz": self.archive_rate_hz,
             "coil_documents": self.coil_documents,
         }
+
+    @classmethod
+    def from_request(cls, req: dict) -> PreparedRun:
+        """The run again from its stored ``request()`` (after a restart); a MillsimError or KeyError if it cannot be."""
+        coils = req.get("coil_documents", {})
+        return cls(
+            parse_scenario(req["scenario"]),
+            parse_schedule(req["schedule_document"]),
+            req["schedule_document"],
+            req["schedule_id"],
+            req["archive_rate_hz"],
+            {name: parse_schedule(doc) for name, doc in coils.items()},
+            coils,
+        )
+
+    def job(self, run_id: str, slot: int, mill: str, output: Path):
+        """What a run worker executes for this run, writing ``output`` (its MCAP archive): (function, argument)."""
+        from services.runs.worker import execute_run  # the worker's stack, only where a job is built
+
+        spec = RunSpec(
+            run_id,
+            slot,
+            self.scenario,
+            self.schedule,
+            self.schedule_document,
+            self.schedule_id,
+            mill,
+            str(output),
+            self.archive_rate_hz,
+            self.coil_schedules,
+        )
+        return execute_run, spec
+
+    @staticmethod
+    def output(directory: Path, run_id: str) -> Path:
+        return directory / f"{run_id}.mcap"
 
 
 def check_run(scenario, schedule, archive_rate_hz: float, max_run_sim_s: float, coil_schedules=None) -> None:

@@ -68,7 +68,7 @@ def ping() -> int:
     return os.getpid()
 
 
-def _report_progress(spec: RunSpec, fraction: float) -> None:
+def report_progress(spec: RunSpec, fraction: float) -> None:
     if _cancel_flags is not None and _cancel_flags[spec.slot]:
         raise RunCancelled()
     if _progress_queue is not None:
@@ -81,7 +81,7 @@ def execute_run(spec: RunSpec) -> RunOutcome:
     part = Path(spec.archive_path + ".part")
     writer = None
     try:
-        _report_progress(spec, 0.0)
+        report_progress(spec, 0.0)
         writer = open_run_archive(spec, part)
         kpis = _run_variants(spec, writer)
         writer.close()
@@ -112,7 +112,7 @@ def _run_variants(spec: RunSpec, writer: ArchiveWriter) -> dict:
         spec.scenario,
         spec.schedule,
         coil_schedules=spec.coil_schedules,
-        progress=lambda fraction: _report_progress(spec, fraction),
+        progress=lambda fraction: report_progress(spec, fraction),
         on_result=lambda controller_set, seed, result: archive_result(writer, spec, controller_set, seed, result),
     )
     for controller_set in spec.scenario.controller_sets():

@@ -69,11 +69,19 @@ def run_sweep(plan: SweepPlan, executor, progress: Callable[[float], None] | Non
     started = time.perf_counter()
     designs = plan.designs()
     design_s = time.perf_counter() - started
-    groups = member_groups(plan, designs, max(1, getattr(executor, "workers", 1)))
+    workers = max(1, getattr(executor, "workers", 1))
+    waiting = iter(member_groups(plan, designs, workers))
     tally = SweepTally(plan, plan.draws())
-    pending = {executor.submit(run_group, g): g for g in groups}
+    pending: dict = {}
     outcomes: dict[tuple[int, str], MemberOutcome] = {}
     totals = {"member_seconds": 0.0, "engine_s": 0.0, "disturbances_s": 0.0, "reduction_s": 0.0}
+
+    def top_up() -> None:
+        # two groups per worker in flight: the workers stay busy, and an in-process executor reports as it goes
+        while len(pending) < 2 * workers and (group := next(waiting, None)) is not None:
+            pending[executor.submit(run_group, group)] = group
+
+    top_up()
     while pending:
         for future in executor.wait_any(pending):
             pending.pop(future)
@@ -84,5 +92,6 @@ def run_sweep(plan: SweepPlan, executor, progress: Callable[[float], None] | Non
                 totals[key] += getattr(done, key)
             if progress is not None:
                 progress(len(outcomes) / (plan.samples * len(plan.controllers)))
+        top_up()
     ordered = [outcomes[m, name] for m in range(plan.samples) for name in plan.controllers]
     return SweepRun(tally, ordered, executor.describe(), time.perf_counter() - started, design_s, **totals)

@@ -92,18 +92,15 @@ async def delete_run(run_id: str, jobs: JobsDep):
 async def run_events(run_id: str, request: Request, jobs: JobsDep):
     """Server-sent events: one per change of status or progress (event name = status), until it finishes."""
     jobs.get(run_id)  # 404 before the stream starts
-    return StreamingResponse(
-        _progress_stream(run_id, request, jobs),
-        media_type="text/event-stream",
-        headers={"Cache-Control": "no-cache", "X-Accel-Buffering": "no"},
-    )
+    return sse_response(progress_stream(run_id, request, jobs))
 
 
-async def _progress_stream(run_id: str, request: Request, jobs):
+async def progress_stream(run_id: str, request: Request, jobs, kind: str = "run"):
+    """Server-sent events of one run (or sweep) of the queue: one per change, until it finishes or is deleted."""
     version, last_sent = -1, time.monotonic()
     while True:
         try:
-            record = jobs.get(run_id)
+            record = jobs.get(run_id, kind)
         except UnknownRun:
             yield _sse("deleted", {"id": run_id, "status": "deleted"})
             return
@@ -119,6 +116,12 @@ async def _progress_stream(run_id: str, request: Request, jobs):
         if record.status in FINISHED or await request.is_disconnected():
             return
         await asyncio.sleep(STREAM_POLL_S)
+
+
+def sse_response(stream) -> StreamingResponse:
+    return StreamingResponse(
+        stream, media_type="text/event-stream", headers={"Cache-Control": "no-cache", "X-Accel-Buffering": "no"}
+    )
 
 
 def _sse(event: str, data: dict) -> str:
