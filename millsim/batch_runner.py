@@ -9,7 +9,7 @@ change nothing (``tests/test_batch_runner.py`` compares the KPIs).
 """
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -28,7 +28,7 @@ from millsim.runner import (
     scenario_options,
 )
 from millsim.scenario import ControllerSet, Event, Scenario
-from millsim.schedule import Schedule
+from millsim.schedule import Schedule, schedule_hash
 from millsim.signals import DisturbanceTable
 from millsim.sim import kernel
 from millsim.sim.batch import BatchMember, BatchSimulation, LaneBlock
@@ -55,19 +55,20 @@ def drive_batch(
     batch: BatchSimulation,
     disturbances: Disturbances,
     events: Sequence[Sequence[Event]],
-    n_total: int,
+    n_totals: Sequence[int],
     event_periods: Sequence[Sequence[int]],
     on_advance: OnAdvance,
     apply_event: ApplyEvent,
     release_records: bool = False,
     block_periods: int = BLOCK_PERIODS,
 ) -> None:
-    """Advance ``batch`` to period ``n_total``, member ``b`` meeting ``events[b]`` (in time order) at
-    ``event_periods[b]``, in blocks of at most ``block_periods`` that end at every member's events.
+    """Advance member ``b`` of ``batch`` to period ``n_totals[b]`` (then ``finish`` it), meeting ``events[b]`` (in
+    time order) at ``event_periods[b]``, in blocks of at most ``block_periods`` that end at every member's events
+    and ends.
 
     ``release_records``: ``on_advance`` keeps nothing of the records, so each advance's buffer goes back to the
     engine once it has returned (``BatchSimulation.release_records``) and the next advance writes into it."""
-    stops = sorted({k for periods in event_periods for k in periods} | {n_total})
+    stops = sorted({k for periods in event_periods for k in periods} | set(n_totals))
     due = [list(zip(periods, evs)) for periods, evs in zip(event_periods, events)]
     for k_stop in stops:
         while batch.k < k_stop and batch.running.any():
@@ -83,16 +84,18 @@ def drive_batch(
                 _, event = due[b].pop(0)
                 if sim.status == kernel.OK:
                     apply_event(b, event)
+            if n_totals[b] == k_stop:
+                batch.finish(b)
 
 
 def check_together(requests: Sequence[RunRequest]) -> None:
-    """Refuse runs that cannot share one batch: engine settings or durations that differ, coil changes."""
+    """Refuse runs that cannot share one batch: engine settings that differ, coil changes."""
     first = requests[0].scenario
     for i, r in enumerate(requests):
         s = r.scenario
         if s.coil_change_schedules():
             raise ScenarioError(f"runs.{i}: a coil change restarts the run on another mill; run it alone")
-        for name in ("control_period_s", "substeps", "record_every", "duration_s"):
+        for name in ("control_period_s", "substeps", "record_every"):
             if getattr(s, name) != getattr(first, name):
                 raise ScenarioError(f"runs.{i}: {name}={getattr(s, name)} differs from the first run's")
 
@@ -106,7 +109,7 @@ class TogetherRuns:
     options: list[ControllerOptions]
     events: list[list[Event]]  # each member's, in time order
     periods: list[list[int]]  # the periods they happen at
-    n_total: int
+    n_totals: list[int]  # each member's length, in control periods
 
     @classmethod
     def of(cls, requests: Sequence[RunRequest]) -> "TogetherRuns":
@@ -114,12 +117,16 @@ class TogetherRuns:
         check_together(requests)
         first = requests[0].scenario
         members, tables, options = [], [], []
+        designs: dict[tuple, list] = {}  # runs that share a mill and a controller set share its designs
         for r in requests:
             p = build_mill(r.scenario, r.schedule)
             check_events(r.scenario, p)
             options.append(scenario_options(r.scenario, r.options))
             tables.append(DisturbanceTable(r.scenario, p, trim_mill(p), r.seed))
-            controllers = design_loopers(p, r.controller_set, options[-1])
+            key = (schedule_hash(r.schedule), r.scenario.looper, r.controller_set.model_dump_json(), options[-1])
+            if key not in designs:
+                designs[key] = design_loopers(p, r.controller_set, options[-1])
+            controllers = designs[key]
             members.append(
                 BatchMember(p, controllers, tables[-1], r.scenario.speed_cascade, r.scenario.control_delay_periods)
             )
@@ -128,8 +135,8 @@ class TogetherRuns:
         )
         events = [sorted(r.scenario.events, key=lambda e: e.time_s) for r in requests]
         periods = [[event_period(e, r.scenario) for e in evs] for r, evs in zip(requests, events)]
-        n_total = int(round(first.duration_s / first.control_period_s))
-        return cls(batch, tables, options, events, periods, n_total)
+        n_totals = [int(round(r.scenario.duration_s / r.scenario.control_period_s)) for r in requests]
+        return cls(batch, tables, options, events, periods, n_totals)
 
     def drive(self, on_advance: OnAdvance, after_event: Callable[[int], None] | None = None) -> list[list[dict]]:
         """Run every member to the end (``drive_batch``); the event log of each. ``after_event(b)`` hears of every
@@ -142,7 +149,7 @@ class TogetherRuns:
                 after_event(b)
 
         dist = _stacked(self.tables, self.batch)
-        drive_batch(self.batch, dist, self.events, self.n_total, self.periods, on_advance, apply)
+        drive_batch(self.batch, dist, self.events, self.n_totals, self.periods, on_advance, apply)
         return logs
 
 
@@ -160,16 +167,20 @@ def run_together(requests: Sequence[RunRequest]) -> list[SimResult]:
             dists[b].append(dist[ks - k0, :, b])
 
     logs = runs.drive(keep)
-    return [assemble_result(sim, blocks[b], dists[b], logs[b]) for b, sim in enumerate(members)]
+    share = runs.batch.engine_s / len(members)
+    return [
+        replace(assemble_result(sim, blocks[b], dists[b], logs[b]), engine_s=share) for b, sim in enumerate(members)
+    ]
 
 
 def _stacked(tables: Sequence[DisturbanceTable], batch: BatchSimulation) -> Disturbances:
-    """The members' disturbances side by side; a member that stopped gets zeros (it does not move)."""
+    """The members' disturbances side by side; a member that stopped or finished gets zeros (it does not move)."""
 
     def block(k0: int, k1: int) -> np.ndarray:
         dist = np.zeros((k1 - k0, batch.layout.n_disturbances, batch.n_members))
-        for b, (sim, table) in enumerate(zip(batch.members, tables)):
-            if sim.status == kernel.OK:
+        running = batch.running
+        for b, table in enumerate(tables):
+            if running[b]:
                 dist[:, :, b] = table.block(k0, k1)
         return dist
 

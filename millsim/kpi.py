@@ -34,8 +34,9 @@ def settling_time_s(t, dev_theta, dev_sigma, band_theta, band_sigma, t0) -> floa
     return float(t[last + 1] - t0)
 
 
-def penalty_and_disturbance(r: SimResult, j: int, window: np.ndarray):
-    """z = C x + H u (eq 19, paper units) and w = (w_omega, w_xi) of looper j over the window."""
+def penalty_and_disturbance(r: SimResult, j: int, window):
+    """z = C x + H u (eq 19, paper units) and w = (w_omega, w_xi) of looper j over the window (a boolean mask or
+    a slice of the samples)."""
     t = r.t_s[window]
     d_theta = (r.theta_rad[window, j] - r.theta_ref_rad[window, j]) / DEG
     d_sigma = (r.sigma_pa[window, j] - r.sigma_ref_pa[window, j]) / MPA
@@ -52,7 +53,7 @@ def penalty_and_disturbance(r: SimResult, j: int, window: np.ndarray):
             (r.speed_m_s[window, j] - r.speed_ff_m_s[window, j]) / CM_S,
         ]
     )
-    u = (r.u0 + r.u1)[window, j]
+    u = r.u0[window, j] + r.u1[window, j]
     return x @ PAPER_C.T + u @ PAPER_H.T, r.w_paper[window, j]
 
 
@@ -65,11 +66,11 @@ def hinf_index_trace(t, z, w) -> np.ndarray:
         return np.where(den > 0, np.sqrt(num / np.where(den > 0, den, 1.0)), np.nan)
 
 
-def looper_kpis(r: SimResult, j: int, window: np.ndarray) -> dict:
+def looper_kpis(r: SimResult, j: int, window) -> dict:
     t = r.t_s[window]
     d_theta = (r.theta_rad[window, j] - r.theta_ref_rad[window, j]) / DEG
     d_sigma = (r.sigma_pa[window, j] - r.sigma_ref_pa[window, j]) / MPA
-    u = (r.u0 + r.u1)[window, j]
+    u = r.u0[window, j] + r.u1[window, j]
     z, w = penalty_and_disturbance(r, j, window)
     index = hinf_index_trace(t, z, w)
     t0 = t[0] if t.size else 0.0
@@ -93,7 +94,7 @@ def looper_kpis(r: SimResult, j: int, window: np.ndarray) -> dict:
     }
 
 
-def stand_kpis(r: SimResult, i: int, window: np.ndarray) -> dict:
+def stand_kpis(r: SimResult, i: int, window) -> dict:
     """Speed effort of a stand: how far its ASR reference moved from the trim."""
     dev = r.speed_ref_m_s[window, i] - r.speed_ff_m_s[window, i]
     return {"speed_effort_rms_m_s": _rms(dev), "speed_effort_peak_m_s": _peak(dev)}
@@ -101,7 +102,8 @@ def stand_kpis(r: SimResult, i: int, window: np.ndarray) -> dict:
 
 def run_kpis(r: SimResult, window_start_s: float) -> dict:
     """KPIs of every looper (keyed by number) and stand (keyed by name) after ``window_start_s``."""
-    window = r.t_s >= window_start_s - 1e-12
+    # the samples from the window start on: a slice of the tail (the times ascend), not a mask to copy through
+    window = slice(int(np.searchsorted(r.t_s, window_start_s - 1e-12)), None)
     return {
         "loopers": {str(n): looper_kpis(r, j, window) for j, n in enumerate(r.looper_numbers)},
         "stands": {name: stand_kpis(r, i, window) for i, name in enumerate(r.stand_names)},

@@ -126,7 +126,9 @@ def run_scenario(
         if event is not None and event.kind == "coil-change":
             assert coil_schedules is not None  # check_events refused a coil change without them
             p = build_mill(scenario, coil_schedules[event.schedule])
+            engine_s = sim.engine_s
             sim, table = _start_coil(scenario, p, controller_set, options, seed, k0=sim.k)
+            sim.engine_s = engine_s  # the run's engine time, over its coils
             log.append({"t_s": sim.t_s, **event.model_dump()})
         elif event is not None:
             log.append(apply_event(sim, event, options))
@@ -211,6 +213,7 @@ def assemble_result(sim: Simulation, blocks: list[Block], dists: list[np.ndarray
         status=status,
         message=message,
         events=log,
+        engine_s=sim.engine_s,
     )
 
 

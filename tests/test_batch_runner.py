@@ -22,11 +22,11 @@ def _shortened(name: str, duration_s: float):
 
 
 def _requests():
-    """Different scenarios, events, controller sets and seeds on one mill: setpoint steps, an angle sensor lost
-    (different events at different times), the paper's disturbances with two seeds."""
+    """Different scenarios, events, durations, controller sets and seeds on one mill: setpoint steps, an angle
+    sensor lost (different events at different times, a shorter run), the paper's disturbances with two seeds."""
     schedule = load_schedule(SCHEDULES / "paper-table2.yaml")
     steps = _shortened("setpoint-steps-paper-table2", 5.5)
-    sensor = _shortened("angle-sensor-loss-paper-table2", 5.5)
+    sensor = _shortened("angle-sensor-loss-paper-table2", 4.2)  # shorter: it finishes while the others go on
     noise = _shortened("paper-disturbances-paper-table2", 5.5)
     chosen = [(steps, "hinf", 0), (steps, "ismc-h2hinf", 0), (sensor, "ismc-hinf", 0), (noise, "hinf", 0)]
     chosen.append((noise, "hinf", 1))
@@ -42,15 +42,29 @@ def test_runs_together_equal_their_runs_alone():
     for r, got in zip(requests, together):
         want = run_scenario(r.scenario, r.schedule, r.controller_set, r.seed, r.options)
         for f in fields(want):
+            if f.name == "engine_s":  # a timing, not a result
+                continue
             a, b = getattr(got, f.name), getattr(want, f.name)
             if isinstance(b, np.ndarray):
                 np.testing.assert_array_equal(a, b, err_msg=f"{r.scenario.name} {r.controller_set.label}: {f.name}")
             else:
                 assert a == b, f.name
-        assert want.ok and want.t_s.size == 550
+        assert want.ok and want.t_s.size == (420 if r.scenario.name.startswith("angle-sensor") else 550)
     assert len(together[0].events) == 2 and len(together[2].events) == 1  # each heard its own events only
     # the runs differ from each other: the comparison is not of one trajectory five times
     assert len({float(r.sigma_pa[-1, 3]) for r in together}) == len(requests)
+
+
+def test_gauge_disturbances_give_the_same_runs_together_as_alone():
+    """Roll eccentricity moves every stand's gauge each period: the gauge terms are recomputed for the whole chunk,
+    and must come out the same whatever the chunk's width (they once differed in the last bit)."""
+    scenario = _shortened("eccentricity-medium", 3.0)
+    schedule = load_schedule(SCHEDULES / "medium.yaml")
+    requests = [RunRequest(scenario, schedule, c, 0) for c in scenario.controller_sets()]
+    for r, got in zip(requests, run_together(requests)):
+        want = run_scenario(r.scenario, r.schedule, r.controller_set, r.seed)
+        for name in ("theta_rad", "sigma_pa", "u0", "u1", "speed_ref_m_s"):
+            np.testing.assert_array_equal(getattr(got, name), getattr(want, name), err_msg=name)
 
 
 def test_runs_that_cannot_share_a_batch_are_refused():

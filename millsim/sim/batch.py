@@ -8,6 +8,7 @@ events (``set_setpoint``, ``switch_controller``, ``lose_angle_sensor``, ...) app
 exactly as they do to a run on its own, and a member's trajectory is the one it would have alone.
 """
 
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Protocol
@@ -98,6 +99,8 @@ class BatchSimulation:
         for b, sim in enumerate(self.members):
             sim.move_to(self.arrays, b, self)
         self.k = 0
+        self.engine_s = 0.0  # wall time in kernel.advance, all members together
+        self.finished = np.zeros(self.n_members, dtype=bool)  # members whose (shorter) run is over: finish()
 
     @property
     def n_members(self) -> int:
@@ -105,15 +108,20 @@ class BatchSimulation:
 
     @property
     def running(self) -> np.ndarray:
-        """Which members are still running (neither slack nor diverged)."""
-        return np.array([sim.status == kernel.OK for sim in self.members])
+        """Which members are still running (neither slack nor diverged, nor finished)."""
+        return np.array([sim.status == kernel.OK for sim in self.members]) & ~self.finished
+
+    def finish(self, b: int) -> None:
+        """Member ``b``'s run is over (it was shorter than the others'): it advances no further, its state and
+        status stay as they are."""
+        self.finished[b] = True
 
     def advance(self, n_periods: int) -> list[Block]:
         """Advance every running member ``n_periods`` control periods, its disturbances from its table."""
         lay = self.layout
         dist = np.zeros((n_periods, lay.n_disturbances, self.n_members))
         for b, (sim, table) in enumerate(zip(self.members, self.tables)):
-            if sim.status == kernel.OK:
+            if sim.status == kernel.OK and not self.finished[b]:
                 block = table.block(self.k, self.k + n_periods)
                 if block.shape != dist.shape[:2]:
                     raise ScenarioError(
@@ -149,8 +157,11 @@ class BatchSimulation:
                 f"dist: shape {dist.shape} is not (n_periods, {self.layout.n_disturbances}, {self.n_members})"
             )
         rec = self.arrays.records(self.k, n_periods, self.record_every)
+        # a finished member enters the kernel as stopped, so it does not move
         status = np.array([sim.status for sim in self.members], dtype=np.int64)
+        status[self.finished & (status == kernel.OK)] = kernel.DIVERGED
         done = np.zeros(self.n_members, dtype=np.int64)
+        started = time.perf_counter()
         kernel.advance(
             *self.arrays.kernel_arrays(),
             np.ascontiguousarray(dist, dtype=float),
@@ -162,13 +173,14 @@ class BatchSimulation:
             status,
             done,
         )
+        self.engine_s += time.perf_counter() - started
         ks = recorded_periods(self.k, n_periods, self.record_every)
         ceil = lambda k: -(-k // self.record_every)
         counts = ceil(self.k + done) - ceil(self.k)  # the multiples of record_every in [k, k + done)
         chunks = [lane_records(rec, self.arrays, c, ks.size) for c in range(rec.shape[0])]
-        for sim, periods, code in zip(self.members, done, status):
+        for sim, periods, code, finished in zip(self.members, done, status, self.finished):
             sim.k += int(periods)
-            sim.status = int(code)
+            sim.status = sim.status if finished else int(code)
         self.k += n_periods
         return LaneBlock(self.arrays.width, ks, counts, chunks, rec)
 

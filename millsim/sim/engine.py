@@ -8,6 +8,7 @@ advances many of them together through the same kernel.
 """
 
 import sys
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -189,6 +190,7 @@ class Simulation:
         self.period_s, self.substeps, self.record_every = period_s, substeps, record_every
         self.k = 0
         self.status = kernel.OK
+        self.engine_s = 0.0  # wall time in kernel.advance (alone; a batch keeps its own)
         self.batch = None  # the BatchSimulation whose arrays hold this run, once it joins one
         self._bind(EngineArrays(1, p.n_stands), 0)
         self._views[0][:] = self.op.x
@@ -250,6 +252,7 @@ class Simulation:
         n = dist.shape[0]
         rec = self._arrays.records(self.k, n, self.record_every)
         status, done = np.zeros(1, dtype=np.int64), np.zeros(1, dtype=np.int64)
+        started = time.perf_counter()
         kernel.advance(
             *self._arrays.kernel_arrays(),
             np.ascontiguousarray(dist, dtype=float).reshape(n, lay.n_disturbances, 1),
@@ -261,6 +264,7 @@ class Simulation:
             status,
             done,
         )
+        self.engine_s += time.perf_counter() - started
         ks = recorded_periods(self.k, int(done[0]), self.record_every)
         block = member_block(lane_records(rec, self._arrays, 0, ks.size), 0, ks, self.bank)
         self.k += int(done[0])

@@ -93,27 +93,32 @@ def to_public(xw, n, width, xp):
 @compiled()
 def gauge_terms(pl, n, d, width, terms):
     """The terms of a chunk of ``n`` stands that depend only on this period's gauges and resistances (``d`` as
-    below), from its plant rows ``pl``."""
+    below), from its plant rows ``pl``.
+
+    One flat loop over the padded row, as the stages run: every entry takes the same instructions whatever the
+    chunk's width, so a member's terms, and its trajectory, do not depend on how many members share its chunk
+    (nested loops over stands and members compiled to vector code at some widths and scalar code at others,
+    whose logarithms and arctangents differ in the last bit). The padded entries hold whatever they compute.
+    """
     m = n - 1
     mw, nw = m * width, n * width
     dh, dk = 3 * mw + nw, 3 * mw + 2 * nw
-    for i in range(n):
-        for b in range(width):
-            q = i * width + b
-            h = pl[at(P_EXIT_H, q)] + d[dh + q]
-            entry = pl[at(P_ENTRY_H, q)] + (d[dh + q - width] if i > 0 else 0.0)
-            red = (entry - h) / entry
-            root_h_r = math.sqrt(h / pl[at(P_ROLL_RADIUS, q)])
-            terms[at(T_BASE, q)] = (
-                0.5 * math.atan(math.sqrt(red / (1.0 - red))) + math.pi / 8.0 * math.log(1.0 - red) * root_h_r
-            )
-            terms[at(T_TENSION_GAIN, q)] = 0.5 * root_h_r / (pl[at(P_RESISTANCE, q)] + d[dk + q])
-            if i < m:
-                terms[at(T_SECTION, q)] = h * pl[at(P_WIDTH, q)]
-                terms[at(T_WEIGHT, q)] = pl[at(P_STRIP_WEIGHT, q)] * h + pl[at(P_LOOPER_WEIGHT, q)]
-                terms[at(T_RATIO, q)] = (pl[at(P_EXIT_H, q + width)] + d[dh + q + width]) / h
-            terms[at(T_SEEN_DH, q)] = d[dh + q]
-            terms[at(T_SEEN_DK, q)] = d[dk + q]
+    for q in range(padded(nw)):
+        h = pl[at(P_EXIT_H, q)] + d[unsigned(dh + q)]
+        upstream = d[unsigned(dh + q - width)] if q >= width else 0.0  # the stand before's gauge change
+        entry = pl[at(P_ENTRY_H, q)] + upstream
+        red = (entry - h) / entry
+        root_h_r = math.sqrt(h / pl[at(P_ROLL_RADIUS, q)])
+        terms[at(T_BASE, q)] = (
+            0.5 * math.atan(math.sqrt(red / (1.0 - red))) + math.pi / 8.0 * math.log(1.0 - red) * root_h_r
+        )
+        terms[at(T_TENSION_GAIN, q)] = 0.5 * root_h_r / (pl[at(P_RESISTANCE, q)] + d[unsigned(dk + q)])
+        terms[at(T_SECTION, q)] = h * pl[at(P_WIDTH, q)]
+        terms[at(T_WEIGHT, q)] = pl[at(P_STRIP_WEIGHT, q)] * h + pl[at(P_LOOPER_WEIGHT, q)]
+        downstream = q + width if q < mw else q  # looper entries only: the next stand's gauge over this one's
+        terms[at(T_RATIO, q)] = (pl[at(P_EXIT_H, downstream)] + d[unsigned(dh + downstream)]) / h
+        terms[at(T_SEEN_DH, q)] = d[unsigned(dh + q)]
+        terms[at(T_SEEN_DK, q)] = d[unsigned(dk + q)]
 
 
 @compiled(inline=True)

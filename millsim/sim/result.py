@@ -35,6 +35,7 @@ class SimResult:
     status: str = "ok"
     message: str = ""
     events: list[dict] = field(default_factory=list)
+    engine_s: float = 0.0  # wall time in the engine's compiled advances (a batch member's: its share)
 
     @property
     def ok(self) -> bool:

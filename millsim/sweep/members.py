@@ -138,7 +138,15 @@ def _run_lanes(group, lanes, tables, lane_member, outcomes, timing, progress, n_
     periods = [event_period(e, scenario) for e in events]
     start = time.perf_counter()
     drive_batch(
-        batch, disturbances, [events] * len(lanes), n_total, [periods] * len(lanes), fold, apply, True, BLOCK_PERIODS
+        batch,
+        disturbances,
+        [events] * len(lanes),
+        [n_total] * len(lanes),
+        [periods] * len(lanes),
+        fold,
+        apply,
+        True,
+        BLOCK_PERIODS,
     )
     timing["engine"] += time.perf_counter() - start - timing["disturbances"] - timing["reduction"]
     for b, (sim, (member, name, _)) in enumerate(zip(batch.members, lane_member)):

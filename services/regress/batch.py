@@ -1,9 +1,14 @@
-"""Running the cases of a suite on an executor: controller designs first, figures as scenarios complete.
+"""Running the cases of a suite on an executor: controller designs first, then the cases in batches, figures as
+scenarios complete.
 
-Every distinct controller design the cases need is one task (the slow PID tunings first); a case is
-submitted as soon as all its designs are in the cache, so the workers never tune the same PID twice and
-the cores stay busy while a long tuning runs. When the last case of a scenario is back, its figure is
-drawn on a worker too. Results come back in case order whatever the executor.
+Every distinct controller design the cases need is one task (the slow PID tunings first). Cases that share
+a mill and a controller set (the same schedule, looper, controller set, options, control period, substeps
+and recording: the seeds of a scenario, and the scenarios of one schedule) run together on one
+``BatchSimulation`` (``worker.run_cases``, ``millsim.batch_runner.run_together``), each with its own
+disturbances and events and the result it has alone; a case that changes coil runs alone. A batch is
+submitted as soon as all its designs are in the cache, so the workers never tune the same PID twice and the
+cores stay busy while a long tuning runs. When the last case of a scenario is back, its figure is drawn here
+(``svg``: milliseconds), while the workers run on. Results come back in case order whatever the executor.
 """
 
 import time
@@ -15,14 +20,8 @@ from millsim.runner import scenario_options
 from millsim.schedule import schedule_hash, to_params
 from services.regress.results import CaseResult, DesignOutcome
 from services.regress.suite import Case
-from services.regress.worker import (
-    DesignTask,
-    PlotTask,
-    crash_reason,
-    design_task,
-    plot_task,
-    run_case,
-)
+from services.regress.svg import scenario_figure_svg
+from services.regress.worker import DesignTask, crash_reason, design_task, run_cases
 
 # (phase "synthesis", "runs" or "plots", finished count, total, what finished)
 Progress = Callable[[str, int, int, str], None]
@@ -32,7 +31,7 @@ Progress = Callable[[str, int, int, str], None]
 class BatchRun:
     results: list[CaseResult]
     designs: list[DesignOutcome]
-    figures: dict[str, bytes]
+    figures: dict[str, str]  # SVG by scenario
     figure_errors: dict[str, str]
     wall_s: float
     executor: str
@@ -52,6 +51,25 @@ def design_tasks(case: Case) -> dict[tuple, DesignTask]:
     return tasks
 
 
+def batch_key(case: Case) -> tuple | None:
+    """What a case must share with others to run in their batch (None: it runs alone, a coil change)."""
+    s = case.scenario
+    if s.coil_change_schedules():
+        return None
+    sets = case.controller_set.model_dump_json()
+    engine = (s.control_period_s, s.substeps, s.record_every)
+    return (schedule_hash(case.schedule), s.looper, sets, case.options, *engine)
+
+
+def case_batches(cases: list[Case]) -> list[list[int]]:
+    """The cases' indices grouped by ``batch_key``, in order of first appearance; each coil change alone."""
+    groups: dict = {}
+    for i, case in enumerate(cases):
+        key = batch_key(case)
+        groups.setdefault(("alone", i) if key is None else key, []).append(i)
+    return list(groups.values())
+
+
 def run_batch(cases: list[Case], executor, progress: Progress | None = None, figures: bool = True) -> BatchRun:
     t0 = time.perf_counter()
     batch = _Batch(cases, executor, progress or (lambda *a: None), figures)
@@ -67,16 +85,17 @@ def run_batch(cases: list[Case], executor, progress: Progress | None = None, fig
 
 
 class _Batch:
-    """The bookkeeping of one batch: what is pending on the executor and what each case still waits for."""
+    """The bookkeeping of one suite run: what is pending on the executor and what each batch still waits for."""
 
     def __init__(self, cases: list[Case], executor, note: Progress, figures: bool):
         self.cases, self.executor, self.note, self.want_figures = cases, executor, note, figures
+        self.batches = case_batches(cases)
         needs = [design_tasks(c) for c in cases]
         self.designs = {k: t for n in needs for k, t in n.items()}
-        self.waiting = [set(n) for n in needs]
+        self.waiting = [set().union(*(needs[i] for i in b)) for b in self.batches]
         self.results: list[CaseResult | None] = [None] * len(cases)
         self.designs_done: list[DesignOutcome] = []
-        self.figures: dict[str, bytes] = {}
+        self.figures: dict[str, str] = {}
         self.figure_errors: dict[str, str] = {}
         self.plots_done = 0
         self.left_in_scenario: dict[str, int] = {}
@@ -91,7 +110,7 @@ class _Batch:
         while self.pending:
             for future in self.executor.wait_any(self.pending):
                 kind, ref = self.pending.pop(future)
-                {"design": self._on_design, "case": self._on_case, "plot": self._on_plot}[kind](future, ref)
+                {"design": self._on_design, "batch": self._on_batch}[kind](future, ref)
 
     def _on_design(self, future, key) -> None:
         self.designs_done.append(_design_outcome(future, self.designs[key]))
@@ -105,40 +124,39 @@ class _Batch:
         self._submit_ready(key)
 
     def _submit_ready(self, finished) -> None:
-        """Submit the cases whose last missing design is ``finished`` (None: cases that need none), longest first."""
+        """Submit the batches whose last missing design is ``finished`` (None: those that need none), longest first."""
         ready = []
-        for i, missing in enumerate(self.waiting):
+        for g, missing in enumerate(self.waiting):
             if finished is not None and finished in missing:
                 missing.discard(finished)
                 if not missing:
-                    ready.append(i)
+                    ready.append(g)
             elif finished is None and not missing:
-                ready.append(i)
-        for i in sorted(ready, key=lambda i: -_cost(self.cases[i])):
-            self.pending[self.executor.submit(run_case, self.cases[i])] = ("case", i)
+                ready.append(g)
+        for g in sorted(ready, key=lambda g: -sum(_cost(self.cases[i]) for i in self.batches[g])):
+            task = [self.cases[i] for i in self.batches[g]]
+            self.pending[self.executor.submit(run_cases, task)] = ("batch", g)
 
-    def _on_case(self, future, i: int) -> None:
-        case = self.cases[i]
-        self.results[i] = _case_result(future, case)
-        self.note("runs", sum(r is not None for r in self.results), len(self.cases), f"{case.scenario_name} {case.key}")
-        self.left_in_scenario[case.scenario_name] -= 1
-        if self.want_figures and self.left_in_scenario[case.scenario_name] == 0:
-            traced = [
-                r
-                for c, r in zip(self.cases, self.results)
-                if c.scenario_name == case.scenario_name and r.traces is not None
-            ]
-            if traced:
-                task = PlotTask(case.scenario_name, traced, [e.time_s for e in case.scenario.events])
-                self.pending[self.executor.submit(plot_task, task)] = ("plot", case.scenario_name)
-            else:
-                self._on_plot(None, case.scenario_name)
+    def _on_batch(self, future, g: int) -> None:
+        indices = self.batches[g]
+        results = _batch_results(future, [self.cases[i] for i in indices])
+        for i, result in zip(indices, results):
+            case = self.cases[i]
+            self.results[i] = result
+            self.note(
+                "runs", sum(r is not None for r in self.results), len(self.cases), f"{case.scenario_name} {case.key}"
+            )
+            self.left_in_scenario[case.scenario_name] -= 1
+            if self.want_figures and self.left_in_scenario[case.scenario_name] == 0:
+                self._draw(case)
 
-    def _on_plot(self, future, name: str) -> None:
+    def _draw(self, case: Case) -> None:
+        name = case.scenario_name
+        traced = [r for c, r in zip(self.cases, self.results) if c.scenario_name == name and r.traces is not None]
         try:
-            png = future.result() if future is not None else None
-            if png:
-                self.figures[name] = png
+            svg = scenario_figure_svg(traced, [e.time_s for e in case.scenario.events])
+            if svg:
+                self.figures[name] = svg
         except Exception as exc:  # noqa: BLE001 - a lost figure must not lose the results: the report says why it is missing
             self.figure_errors[name] = crash_reason(exc)
         self.plots_done += 1
@@ -158,19 +176,12 @@ def _design_outcome(future, task: DesignTask) -> DesignOutcome:
         return DesignOutcome(task.number, task.controller, task.schedule.name, 0.0, crash_reason(exc))
 
 
-def _case_result(future, case: Case) -> CaseResult:
+def _batch_results(future, cases: list[Case]) -> list[CaseResult]:
     try:
         return future.result()
-    except Exception as exc:  # noqa: BLE001 - the worker died (killed, out of memory): the case fails with that reason
-        return CaseResult(
-            case.scenario_name,
-            case.key,
-            case.controller_set.label,
-            case.seed,
-            "crashed",
-            f"worker lost: {crash_reason(exc)}",
-            None,
-            None,
-            0.0,
-            "",
-        )
+    except Exception as exc:  # noqa: BLE001 - the worker died (killed, out of memory): its cases fail with that reason
+        reason = f"worker lost: {crash_reason(exc)}"
+        return [
+            CaseResult(c.scenario_name, c.key, c.controller_set.label, c.seed, "crashed", reason, None, None, 0.0, "")
+            for c in cases
+        ]

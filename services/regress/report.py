@@ -1,9 +1,8 @@
 """The three outputs of a regression run, written to ``--report DIR``: ``summary.json`` (the data),
 ``junit.xml`` (one testcase per run, for CI systems) and ``index.html`` (summary first, then per scenario
-the loopers' traces and the KPI table). The HTML and JUnit files are both rendered from the summary.
+the loopers' traces, inline SVG, and the KPI table). The HTML and JUnit files are both rendered from the summary.
 """
 
-import base64
 import json
 import xml.etree.ElementTree as ET
 from dataclasses import asdict
@@ -121,10 +120,10 @@ def _delta_line(d: dict) -> str:
     return f"looper {d['looper']} {d['kpi']}: baseline {d['baseline']} -> {d['value']}{pct}{limit}"
 
 
-def write_report(directory: Path, summary: dict, figures: dict[str, bytes]) -> dict[str, Path]:
-    """Write index.html, junit.xml and summary.json into ``directory``; return their paths."""
+def write_report(directory: Path, summary: dict, figures: dict[str, str]) -> dict[str, Path]:
+    """Write index.html, junit.xml and summary.json into ``directory`` (``figures``: SVG by scenario); return their
+    paths."""
     directory.mkdir(parents=True, exist_ok=True)
-    figures = {name: base64.b64encode(png).decode("ascii") for name, png in figures.items()}
     paths = {"html": directory / "index.html", "junit": directory / "junit.xml", "summary": directory / "summary.json"}
     paths["summary"].write_text(json.dumps(summary, indent=1, allow_nan=False) + "\n")
     paths["junit"].write_bytes(junit_xml(summary))

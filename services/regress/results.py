@@ -35,6 +35,7 @@ class CaseResult:
     traces: Traces | None
     wall_s: float
     worker: str
+    engine_s: float = 0.0  # of its wall time, in the engine's compiled advances
 
     @property
     def ok(self) -> bool:

@@ -52,6 +52,7 @@ def regress(args: argparse.Namespace, executor=None) -> int:
         with _ProgressBars(console) as bar:
             batch = run_batch(cases, runner, bar)
     timing["batch"] = batch.wall_s
+    timing["engine"] = round(sum(r.engine_s for r in batch.results), 3)  # in the engine's advances, all workers
     baselines_dir = Path(args.baselines)
     outcome = SuiteOutcome(
         judge(entries, batch, baselines_dir),

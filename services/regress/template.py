@@ -1,9 +1,10 @@
-"""The HTML report's template (Jinja2, autoescaped), rendered from the JSON summary and the PNG figures.
+"""The HTML report's template (Jinja2, autoescaped), rendered from the JSON summary and the SVG figures.
 
 Kept in a module rather than a package data file so an installed wheel always has it.
 """
 
 import jinja2
+import markupsafe
 
 GATED_COLUMNS = (
     "theta_rms_deg",
@@ -30,13 +31,13 @@ TEMPLATE = r"""<!doctype html>
  .new { background: #fff2b3; } .improved { background: #e2f0d9; } .regressed { background: #f8d0d0; font-weight: 600; }
  .badge { padding: 1px 8px; border-radius: 8px; font-weight: 600; }
  .muted { color: #777; } small { color: #555; }
- img { max-width: 100%; border: 1px solid #eee; }
+ img, figure.traces svg { max-width: 100%; height: auto; border: 1px solid #eee; } figure.traces { margin: .5em 0; }
  details > summary { cursor: pointer; }
 </style></head><body>
 <h1>millsim regress <span class="badge {{ 'pass' if s.passed else 'fail' }}">{{ "PASS" if s.passed else "FAIL" }}</span></h1>
 <p>{{ s.started_utc }} &middot; {{ s.executor }} &middot; {{ c.scenarios }} scenarios, {{ c.runs }} runs:
  {{ c.runs_passed }} passed, {{ c.runs_failed }} regressed, {{ c.runs_new }} without baseline, {{ c.runs_error }} failed to run
- &middot; {{ "%.1f"|format(s.timing_s.total) }} s (runs {{ "%.1f"|format(s.timing_s.batch) }} s, {{ s.designs.count }} controller designs)
+ &middot; {{ "%.1f"|format(s.timing_s.total) }} s (runs {{ "%.1f"|format(s.timing_s.batch) }} s, of which {{ "%.1f"|format(s.timing_s.get("engine", 0)) }} s in the engine, {{ s.designs.count }} controller designs)
  {% if s.ismc_rho is not none %}<br><b>ISMC rho overridden: {{ s.ismc_rho }}</b>{% endif %}
  {% if s.baselines_updated %}<br><b>Baselines updated</b> in {{ s.baselines_dir }} (verdicts below are against the previous ones).{% endif %}
  {% for n in s.notes %}<br>{{ n }}{% endfor %}</p>
@@ -71,7 +72,7 @@ TEMPLATE = r"""<!doctype html>
 <p>{{ sc.description }}<br><small>{{ sc.file }} &middot; schedule {{ sc.schedule }}{% if sc.looper %} (isolated looper {{ sc.looper }}){% endif %}
  {% if sc.duration_s %}&middot; {{ sc.duration_s }} s{% endif %}</small></p>
 {% if sc.error %}<p class="error">{{ sc.error }}</p>{% endif %}
-{% if figures.get(sc.name) %}<img alt="angle and tension traces of {{ sc.name }}" src="data:image/png;base64,{{ figures[sc.name] }}">
+{% if figures.get(sc.name) %}<figure class="traces" aria-label="angle and tension traces of {{ sc.name }}">{{ figures[sc.name] }}</figure>
 {% elif s.figure_errors.get(sc.name) %}<p class="error">figure not drawn: {{ s.figure_errors[sc.name] }}</p>{% endif %}
 {% for case in sc.cases %}
 {% set open = case.status != "pass" or loop.index <= 3 %}
@@ -131,5 +132,7 @@ _ENV.globals.update(num=_num, pct=_pct, worst=_worst, all_regressions=_regressio
 _TEMPLATE = _ENV.from_string(TEMPLATE)
 
 
-def render_html(summary: dict, figures_b64: dict[str, str]) -> str:
-    return _TEMPLATE.render(s=summary, c=summary["counts"], figures=figures_b64, columns=GATED_COLUMNS)
+def render_html(summary: dict, figures_svg: dict[str, str]) -> str:
+    """The report; the figures are SVG this package drew (``svg``), inserted as markup, not as text."""
+    figures = {name: markupsafe.Markup(svg) for name, svg in figures_svg.items()}
+    return _TEMPLATE.render(s=summary, c=summary["counts"], figures=figures, columns=GATED_COLUMNS)

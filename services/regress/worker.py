@@ -1,7 +1,8 @@
-"""What runs on a worker (pool process or Dask worker): one case, or one controller design to warm the cache.
+"""What runs on a worker (pool process or Dask worker): cases, or one controller design to warm the cache.
 
-``run_case`` calls ``millsim.runner.run_scenario``, the same function every executor uses, and sends back
-only what the report needs: a health verdict, the KPIs of every looper and, for the first seed of each
+``run_cases`` runs cases that share a mill and a controller set on one batch (``millsim.batch_runner``: each
+gets the result ``run_scenario`` gives it alone), ``run_case`` one case alone (a coil change), and both send
+back only what the report needs: a health verdict, the KPIs of every looper and, for the first seed of each
 scenario, decimated traces. A crash or a divergence becomes a ``CaseResult`` with its reason, never an
 exception, so the rest of the batch completes.
 """
@@ -16,18 +17,19 @@ from pathlib import Path
 
 import numpy as np
 
+from millsim.batch_runner import RunRequest, run_together
 from millsim.control.base import ControllerOptions
 from millsim.errors import MillsimError
 from millsim.health import strip_break_reason, strip_break_tension_pa
 from millsim.kpi import run_kpis
-from millsim.runner import build_mill, design_looper, run_scenario
+from millsim.runner import build_mill, check_events, design_looper, run_scenario
 from millsim.scenario import Scenario
 from millsim.schedule import Schedule
 from millsim.sim.result import SimResult
 from millsim.units import DEG, MPA
 from services.regress.results import CaseResult, DesignOutcome, Traces
 
-MAX_TRACE_POINTS = 800
+MAX_TRACE_POINTS = 400  # per trace: the report's figures draw at most 300 points
 
 
 @dataclass(frozen=True)
@@ -42,23 +44,13 @@ class DesignTask:
     options: ControllerOptions
 
 
-@dataclass(frozen=True)
-class PlotTask:
-    """The traced runs of one scenario, to draw its figure where they ran."""
-
-    scenario_name: str
-    results: list[CaseResult]
-    event_times_s: list[float]
-
-
 def worker_name() -> str:
     return f"{socket.gethostname()}:{os.getpid()}"
 
 
 def run_case(case) -> CaseResult:
-    """Run one ``services.regress.suite.Case`` and judge its health."""
+    """Run one ``services.regress.suite.Case`` alone and judge its health."""
     t0 = time.perf_counter()
-    status, reason, kpis, traces = "crashed", "", None, None
     try:
         r = run_scenario(
             case.scenario,
@@ -68,12 +60,48 @@ def run_case(case) -> CaseResult:
             case.options,
             coil_schedules=case.coil_schedules,
         )
+    except Exception as exc:  # noqa: BLE001 - one crashing scenario must not stop the batch: its reason goes in the report
+        return _crashed(case, exc, time.perf_counter() - t0)
+    return judged(case, r, time.perf_counter() - t0)
+
+
+def run_cases(cases: list) -> list[CaseResult]:
+    """Run cases that share a mill and a controller set together on one batch (``batch.batch_key``), each judged as
+    ``run_case`` judges it alone; a case whose scenario cannot run on its mill fails alone, with its reason."""
+    if len(cases) == 1 or cases[0].coil_schedules:
+        return [run_case(c) for c in cases]
+    t0 = time.perf_counter()
+    results: dict[int, CaseResult] = {}
+    runnable = []
+    for i, case in enumerate(cases):
+        try:
+            check_events(case.scenario, build_mill(case.scenario, case.schedule))
+            runnable.append(i)
+        except Exception as exc:  # noqa: BLE001 - as run_case: the reason goes in the report
+            results[i] = _crashed(case, exc, 0.0)
+    requests = [
+        RunRequest(c.scenario, c.schedule, c.controller_set, c.seed, c.options) for c in (cases[i] for i in runnable)
+    ]
+    try:
+        together = run_together(requests) if requests else []
+    except Exception as exc:  # noqa: BLE001 - a batch that cannot start: every case fails with the reason
+        return [results.get(i) or _crashed(c, exc, 0.0) for i, c in enumerate(cases)]
+    share = (time.perf_counter() - t0) / max(1, len(requests))  # the batch's wall time, shared by its cases
+    for i, r in zip(runnable, together):
+        results[i] = judged(cases[i], r, share)
+    return [results[i] for i in range(len(cases))]
+
+
+def judged(case, r: SimResult, wall_s: float) -> CaseResult:
+    """A finished run's verdict: its health, the KPIs of a healthy one, and traces where the report draws them."""
+    status, reason, kpis, traces = "crashed", "", None, None
+    try:
         status, reason = run_health(r, _flow_stress_limits_pa(case))
         if status == "ok":
             kpis = run_kpis(r, case.scenario.window_start_s())
             status, reason = kpi_health(kpis)
         traces = decimated_traces(r) if case.keep_traces or status != "ok" else None
-    except Exception as exc:  # noqa: BLE001 - one crashing scenario must not stop the batch: its reason goes in the report
+    except Exception as exc:  # noqa: BLE001 - as run_case
         reason = crash_reason(exc)
     return CaseResult(
         case.scenario_name,
@@ -84,7 +112,23 @@ def run_case(case) -> CaseResult:
         reason,
         kpis if status == "ok" else None,
         traces,
-        time.perf_counter() - t0,
+        wall_s,
+        worker_name(),
+        r.engine_s,
+    )
+
+
+def _crashed(case, exc: BaseException, wall_s: float) -> CaseResult:
+    return CaseResult(
+        case.scenario_name,
+        case.key,
+        case.controller_set.label,
+        case.seed,
+        "crashed",
+        crash_reason(exc),
+        None,
+        None,
+        wall_s,
         worker_name(),
     )
 
@@ -98,14 +142,6 @@ def design_task(task: DesignTask) -> DesignOutcome:
     except Exception as exc:  # noqa: BLE001 - the cases that need this design will fail with the same reason, in the report
         error = crash_reason(exc)
     return DesignOutcome(task.number, task.controller, task.schedule.name, time.perf_counter() - t0, error)
-
-
-def plot_task(task: PlotTask) -> bytes | None:
-    """The scenario's figure as PNG bytes."""
-    # matplotlib only in the process that draws: a worker that only runs cases never pays its import
-    from services.regress.plots import scenario_figure_png
-
-    return scenario_figure_png(task.results, task.event_times_s)
 
 
 def crash_reason(exc: BaseException) -> str:

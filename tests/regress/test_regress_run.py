@@ -1,7 +1,6 @@
 """``millsim regress`` end to end on real executors: broken scenarios, a worsened controller, and the same
 KPIs from the local process pool and from a Dask LocalCluster on 127.0.0.1."""
 
-import base64
 import re
 import shutil
 import xml.etree.ElementTree as ET
@@ -78,9 +77,12 @@ def test_broken_scenarios_fail_with_their_reason_and_the_batch_completes(suite_d
     assert errors["millsim.regress.tears"].startswith("strip break")
     html = (report / "index.html").read_text()
     assert html.index('id="summary"') < html.index('id="sc-good"')
-    images = re.findall(r'src="data:image/png;base64,([^"]+)"', html)
-    assert len(images) == 3  # every scenario that ran has its traces, the failed ones up to the failure
-    assert all(base64.b64decode(i)[:8] == b"\x89PNG\r\n\x1a\n" for i in images)
+    figures = re.findall(r'<figure class="traces"[^>]*>(<svg.*?</svg>)</figure>', html)
+    assert len(figures) == 3  # every scenario that ran has its traces, the failed ones up to the failure
+    for svg in figures:  # each a well-formed SVG with a trace per looper quantity and its reference
+        root = ET.fromstring(svg)
+        assert root.tag == "{http://www.w3.org/2000/svg}svg"
+        assert len(root.findall("{http://www.w3.org/2000/svg}polyline")) == 4
 
 
 def _copy_suite(names, suite_dir):
