@@ -42,7 +42,6 @@ import json
 import os
 import sys
 import time
-from dataclasses import replace
 from functools import partial
 from pathlib import Path
 
@@ -59,6 +58,7 @@ from millsim.signals import DisturbanceTable  # noqa: E402
 from millsim.sim.batch import BatchMember, BatchSimulation  # noqa: E402
 from millsim.sim.engine import Simulation  # noqa: E402
 from millsim.sim.reference import integrate_reference, reference_controller  # noqa: E402
+from millsim.sweep.perturb import perturbed_schedules  # noqa: E402
 from services.docs.measurements import machine, write_measurement  # noqa: E402
 
 SCENARIO = ROOT / "schedules" / "scenarios" / "plantwide-paper.yaml"
@@ -136,21 +136,20 @@ def batch_inputs(scenario, p, n_members: int, seconds: float) -> tuple[list, lis
     return tables, blocks
 
 
-def perturbed_mills(p, n_members: int) -> list:
-    """``n_members`` copies of the mill ``p`` with the sweep's parameters drawn off nominal (seeded)."""
-    rng = np.random.default_rng(15)
-    off = lambda size, spread: 1.0 + spread * rng.uniform(-1.0, 1.0, size)
-    mills = []
-    for _ in range(n_members):
-        q = p.with_stands(
-            deformation_resistance_pa=p.stands.deformation_resistance_pa * off(p.n_stands, 0.2),
-            asr_time_constant_s=p.stands.asr_time_constant_s * off(p.n_stands, 0.5),
-        ).with_loopers(
-            inertia_kg_m2=p.loopers.inertia_kg_m2 * off(p.n_loopers, 0.15),
-            atr_time_constant_s=p.loopers.atr_time_constant_s * off(p.n_loopers, 0.5),
-        )
-        mills.append(replace(q, strip=replace(q.strip, youngs_modulus_pa=q.strip.youngs_modulus_pa * off(1, 0.3)[0])))
-    return mills
+# a robustness sweep's draws (millsim.sweep.perturb, the one way millsim perturbs a plant)
+PERTURBED = [
+    "stands.*.deformation_resistance_mpa=±20%",
+    "stands.*.asr_time_constant_s=±50%",
+    "loopers.*.inertia_kg_m2=±15%",
+    "loopers.*.atr_time_constant_s=±50%",
+    "strip.youngs_modulus_mpa=±30%",
+]
+
+
+def perturbed_mills(scenario, n_members: int) -> list:
+    """``n_members`` mills of the scenario's schedule with the sweep's parameters drawn off nominal (seeded)."""
+    schedule = load_schedule(ROOT / "schedules" / scenario.schedule)
+    return [build_mill(scenario, s) for s in perturbed_schedules(schedule, PERTURBED, n_members, 15)]
 
 
 def own_plant_inputs(scenario, mills, seconds: float) -> tuple[list, list[np.ndarray]]:
@@ -239,7 +238,7 @@ def main() -> None:
     warmup_s = time.perf_counter() - start
 
     inputs = {n: batch_inputs(scenario, p, n, args.batch_seconds) for n in BATCH_SIZES}
-    mills = perturbed_mills(p, BATCH_SIZES[-1])
+    mills = perturbed_mills(scenario, BATCH_SIZES[-1])
     own_inputs = own_plant_inputs(scenario, mills, args.batch_seconds)
     cases = {
         "single": lambda: time_single(scenario, p, controllers, dist),

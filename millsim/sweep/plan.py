@@ -23,13 +23,13 @@ from millsim.errors import MillsimError, ScenarioError
 from millsim.params import MillParams
 from millsim.runner import build_mill, design_loopers, scenario_options
 from millsim.scenario import ControllerSet, Scenario
-from millsim.schedule import Schedule, parse_schedule, stand_resistances_pa
+from millsim.schedule import Schedule, parse_schedule
 from millsim.sweep.definition import SweepDefinition
+from millsim.sweep.perturb import Perturbation, latin_hypercube
 from millsim.sweep.spec import Dimension, resolve
-from millsim.units import MPA
 
 MAX_CORNER_DIMENSIONS = 12  # 4096 corners, about a second of validation
-HYPERCUBE_STREAM, NOISE_STREAM = 1, 2  # independent random streams of one sweep seed
+NOISE_STREAM = 2  # of one sweep seed, independent of the hypercube's (perturb.HYPERCUBE_STREAM)
 
 
 @dataclass(frozen=True)
@@ -46,19 +46,17 @@ class SweepPlan:
     feedforward: str
     rank_by: str
 
+    @cached_property
+    def perturbation(self) -> Perturbation:
+        return Perturbation(self.schedule, self.dimensions)
+
     def unit_cube(self) -> np.ndarray:
-        """The Latin hypercube (samples, dimensions) in [0, 1): every dimension's range cut into ``samples``
-        equal strata, one member in each, the strata paired at random."""
-        rng = np.random.default_rng([self.seed, HYPERCUBE_STREAM])
-        u = np.empty((self.samples, len(self.dimensions)))
-        for d in range(len(self.dimensions)):
-            u[:, d] = (rng.permutation(self.samples) + rng.random(self.samples)) / self.samples
-        return u
+        """The members' points of the Latin hypercube (samples, dimensions) in [0, 1)."""
+        return latin_hypercube(self.samples, len(self.dimensions), self.seed)
 
     def draws(self) -> np.ndarray:
         """Every member's draw of every dimension (samples, dimensions): factors, offsets or values."""
-        u = self.unit_cube()
-        return np.column_stack([d.draws(u[:, k]) for k, d in enumerate(self.dimensions)]) if self.dimensions else u
+        return self.perturbation.draws(self.unit_cube())
 
     def member_seed(self, member: int) -> int:
         """Member ``member``'s noise seed."""
@@ -67,47 +65,11 @@ class SweepPlan:
     def member_schedule(self, draws: np.ndarray) -> Schedule:
         """The schedule a member with these draws rolls. Not validated again (``plan_sweep`` put every corner of
         the hypercube through the schedule validation); ``mill`` still trims it."""
-        strip, top = {}, {}
-        entries: dict[str, list[dict]] = {
-            "stands": [{} for _ in self.schedule.stands],
-            "loopers": [{} for _ in self.schedule.loopers],
-        }
-        for d, x in zip(self.dimensions, draws):
-            if np.isnan(x):  # a dimension left where the schedule has it (check_corners)
-                continue
-            if d.group == "schedule":
-                top[d.field] = _moved(d, getattr(self.schedule, d.field), x)
-            elif d.group == "strip":
-                strip[d.field] = _moved(d, getattr(self.schedule.strip, d.field), x)
-            elif d.group in ("stands", "loopers"):
-                for t in d.targets:
-                    entries[d.group][t].update(self._entry_change(d, t, x))
-        return self.schedule.model_copy(
-            update={
-                **top,
-                "strip": self.schedule.strip.model_copy(update=strip),
-                "stands": [e.model_copy(update=u) for e, u in zip(self.schedule.stands, entries["stands"])],
-                "loopers": [e.model_copy(update=u) for e, u in zip(self.schedule.loopers, entries["loopers"])],
-            }
-        )
-
-    def _entry_change(self, d: Dimension, t: int, x: float) -> dict:
-        entry = getattr(self.schedule, d.group)[t]
-        if d.field == "deformation_resistance_mpa" and entry.temperature_c is not None:
-            # K from the flow-stress model at the nominal gauges, now given directly
-            return {"temperature_c": None, d.field: _moved(d, float(self._nominal_k_mpa[t]), x)}
-        return {d.field: _moved(d, getattr(entry, d.field), x)}
-
-    @cached_property
-    def _nominal_k_mpa(self) -> np.ndarray:
-        return stand_resistances_pa(self.schedule) / MPA
+        return self.perturbation.schedule_at(draws)
 
     def member_delay(self, draws: np.ndarray) -> int:
         """A member's computation delay: its draw, or the scenario's own."""
-        for d, x in zip(self.dimensions, draws):
-            if d.field == "control_delay_periods":
-                return int(x)
-        return self.scenario.control_delay_periods
+        return self.perturbation.delay_at(draws, self.scenario.control_delay_periods)
 
     def mill(self, schedule: Schedule) -> MillParams:
         """The plant a member on ``schedule`` runs (the whole mill, or the scenario's isolated looper)."""
@@ -118,10 +80,6 @@ class SweepPlan:
         p = self.mill(self.schedule)
         options = scenario_options(self.scenario)
         return {name: design_loopers(p, ControllerSet(label=name, default=name), options) for name in self.controllers}
-
-
-def _moved(d: Dimension, nominal: float, x: float) -> float:
-    return float({"factor": nominal * x, "offset": nominal + x, "value": x}[d.mode])
 
 
 def plan_sweep(

@@ -1,7 +1,6 @@
 """The batch mode: members advanced together give the trajectories they would have alone."""
 
 import ctypes
-from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -10,12 +9,13 @@ from millsim.errors import MillsimError, ScenarioError
 from millsim.physics.trim import isolated_looper, trim_mill
 from millsim.runner import build_mill, design_loopers
 from millsim.scenario import ControllerSet, load_scenario
-from millsim.schedule import load_schedule
+from millsim.schedule import load_schedule, to_params
 from millsim.setpoint import apply_setpoint
 from millsim.signals import DisturbanceTable
 from millsim.sim import kernel
 from millsim.sim.batch import BatchMember, BatchSimulation
 from millsim.sim.engine import Simulation
+from millsim.sweep.perturb import perturbed_schedules
 from millsim.units import MPA
 from tests.conftest import SCENARIOS, SCHEDULES
 
@@ -212,31 +212,30 @@ def test_members_must_share_the_mill_layout(plantwide):
     assert "\n" not in str(err.value)
 
 
-def _perturbed(p, rng):
-    """The mill ``p`` with its schedule parameters off, as a robustness sweep draws them: deformation
-    resistance per stand, Young's modulus, looper inertia, ATR and ASR time constants, strip width."""
-    n, m = p.n_stands, p.n_loopers
-    off = lambda size, spread: 1.0 + spread * rng.uniform(-1.0, 1.0, size)
-    q = p.with_stands(
-        deformation_resistance_pa=p.stands.deformation_resistance_pa * off(n, 0.2),
-        asr_time_constant_s=p.stands.asr_time_constant_s * off(n, 0.5),
-    ).with_loopers(
-        inertia_kg_m2=p.loopers.inertia_kg_m2 * off(m, 0.15),
-        atr_time_constant_s=p.loopers.atr_time_constant_s * off(m, 0.5),
-    )
-    strip = replace(
-        q.strip, youngs_modulus_pa=q.strip.youngs_modulus_pa * off(1, 0.3)[0], width_m=q.strip.width_m * off(1, 0.1)[0]
-    )
-    return replace(q, strip=strip)
+# a robustness sweep's draws: deformation resistance per stand, Young's modulus, looper inertia, ATR and ASR time
+# constants, strip width (millsim.sweep.perturb, the one way millsim perturbs a plant)
+PERTURBED = [
+    "stands.*.deformation_resistance_mpa=±20%",
+    "stands.*.asr_time_constant_s=±50%",
+    "loopers.*.inertia_kg_m2=±15%",
+    "loopers.*.atr_time_constant_s=±50%",
+    "strip.youngs_modulus_mpa=±30%",
+    "strip.width_mm=±10%",
+]
+
+
+def _perturbed_mills(n_members: int, seed: int) -> list:
+    """The medium mill (plantwide-paper's) with its schedule parameters off, as a robustness sweep draws them."""
+    return [
+        to_params(s) for s in perturbed_schedules(load_schedule(SCHEDULES / "medium.yaml"), PERTURBED, n_members, seed)
+    ]
 
 
 def _sweep_members(scenario, p, designs, n_members):
     """Members on perturbed plants, all under the controllers designed at the nominal ``p``; every third
     one with the nominal set-up model's feed-forward, some with computation delay, some with the cascade."""
-    rng = np.random.default_rng(21)
     members = []
-    for b in range(n_members):
-        q = _perturbed(p, rng)
+    for b, q in enumerate(_perturbed_mills(n_members, 21)):
         members.append(
             BatchMember(
                 q,
@@ -283,7 +282,7 @@ def test_members_with_their_own_plants_match_their_runs_alone(plantwide):
 
 def test_a_set_up_model_that_does_not_know_the_plant_gives_its_own_feedforward(plantwide):
     _, p, designs = plantwide
-    true = _perturbed(p, np.random.default_rng(3))
+    true = _perturbed_mills(1, 3)[0]
     told = Simulation(true, designs["hinf"], setup_params=p)
     knows = Simulation(true, designs["hinf"])
     assert np.array_equal(told.x, trim_mill(true).x) and np.array_equal(knows.x, told.x)  # both start at the trim
