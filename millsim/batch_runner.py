@@ -77,8 +77,8 @@ def drive_batch(
             lanes = batch.advance_lanes(dist)
             on_advance(k0, dist, lanes)
             del lanes
-            if release_records:
-                batch.release_records()
+            if release_records:  # unless a profiler's frame still holds a view (Dask's): fresh memory then
+                batch.release_records(if_unused=True)
         for b, sim in enumerate(batch.members):
             while due[b] and due[b][0][0] == k_stop:
                 _, event = due[b].pop(0)
@@ -124,7 +124,13 @@ class TogetherRuns:
             options.append(scenario_options(r.scenario, r.options))
             tables.append(DisturbanceTable(r.scenario, p, trim_mill(p), r.seed))
             cascade = r.scenario.speed_cascade  # a plant-wide design models the cascade when the run has it
-            key = (schedule_hash(r.schedule), r.scenario.looper, r.controller_set.model_dump_json(), options[-1], cascade)
+            key = (
+                schedule_hash(r.schedule),
+                r.scenario.looper,
+                r.controller_set.model_dump_json(),
+                options[-1],
+                cascade,
+            )
             if key not in designs:
                 designs[key] = design_loopers(p, r.controller_set, options[-1], cascade)
             controllers = designs[key]

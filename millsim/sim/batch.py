@@ -130,10 +130,11 @@ class BatchSimulation:
                 dist[:, :, b] = block
         return self.advance_with(dist)
 
-    def release_records(self) -> None:
+    def release_records(self, if_unused: bool = False) -> None:
         """Say that nothing of the last advance's Blocks is in use any more, so the next advance may record into
-        the same memory (``EngineArrays.release_records``): what a consumer that reduces each block does."""
-        self.arrays.release_records()
+        the same memory (``EngineArrays.release_records``, ``if_unused`` too): what a consumer that reduces each
+        block does."""
+        self.arrays.release_records(if_unused)
 
     def advance_with(self, dist: np.ndarray) -> list[Block]:
         """Advance every running member through ``dist`` (n_periods, n_disturbances, n_members), SI.

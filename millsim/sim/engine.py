@@ -78,16 +78,22 @@ class EngineArrays:
         self._lent = released if released is not None and released.shape == shape else np.empty(shape)
         return self._lent
 
-    def release_records(self) -> None:
+    def release_records(self, if_unused: bool = False) -> None:
         """Give the last record buffer back: nothing refers to it any more, so the next advance may write it.
 
         The consumer promises that no Block of it, view, pointer or buffer export is in use. Python
         references are counted, and a release while a Block or a view of one is alive is refused; a raw
-        pointer (ctypes, the buffer protocol) cannot be counted and is the consumer's to drop first.
+        pointer (ctypes, the buffer protocol) cannot be counted and is the consumer's to drop first. With
+        ``if_unused`` a buffer still referred to is kept instead (the next advance records into fresh memory):
+        for a consumer that keeps nothing but may run beside a sampling profiler (a Dask worker's), whose
+        snapshot of a returned frame keeps that frame's views alive for a moment.
         """
         if self._lent is None:
             return
         holders = sys.getrefcount(self._lent) - sys.getrefcount(self._probe)
+        if holders > 0 and if_unused:
+            self._lent = None
+            return
         if holders > 0:
             raise MillsimError(f"release_records: {holders} references to the last records are alive (Blocks, views)")
         self._released, self._lent = self._lent, None

@@ -158,6 +158,21 @@ def test_a_release_while_blocks_or_views_are_alive_is_refused(plantwide):
     batch.release_records()  # nothing alive now
 
 
+def test_a_release_if_unused_keeps_a_buffer_still_referred_to(plantwide):
+    # as when a Dask worker's profiler holds a snapshot of the frame that reduced the block
+    scenario, p, designs = plantwide
+    batch = BatchSimulation(_members(scenario, p, designs)[:3])
+    column = batch.advance(200)[1].u[:, 2]
+    column_then = column.copy()
+    batch.release_records(if_unused=True)  # not refused: kept, never written again
+    second = batch.advance(200)
+    assert np.array_equal(column, column_then) and not np.shares_memory(column, second[1].u)
+    address = _address(second[0])
+    del second
+    batch.release_records(if_unused=True)  # nothing alive now: given back
+    assert _address(batch.advance(200)[0]) == address
+
+
 def test_a_run_alone_gives_its_records_back_too(plantwide):
     scenario, p, designs = plantwide
     member = _members(scenario, p, designs)[0]
