@@ -68,6 +68,12 @@ def cached(
     return hit  # type: ignore[return-value]
 
 
+def forget_in_memory() -> None:
+    """Drop the designs this process holds (the disk cache stays): for a benchmark that times designing afresh
+    in one process, with ``MILLSIM_CACHE_DIR`` pointed at an empty folder."""
+    _MEMORY.clear()
+
+
 def _decoded(doc: dict | None, decode: Callable[[dict], T]) -> T | None:
     """``decode(doc)``, or None for a missing document or one written in a layout this code does not read."""
     if doc is None:

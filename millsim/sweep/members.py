@@ -71,25 +71,44 @@ class GroupOutcome:
     reduction_s: float
 
 
-def run_group(group: MemberGroup, progress: Callable[[float], None] | None = None) -> GroupOutcome:
-    """Run every member of ``group`` under every controller; ``progress(fraction)`` after each block."""
-    t0 = time.perf_counter()
+@dataclass(frozen=True)
+class GroupLanes:
+    """A group made into the engine's lanes: one per member and controller (``lane_member``: member, controller
+    and the index of its member's disturbance table), and the outcomes of members whose schedule failed."""
+
+    lanes: list[BatchMember]
+    tables: list[DisturbanceTable]
+    lane_member: list[tuple[int, str, int]]
+    outcomes: dict[tuple[int, str], MemberOutcome]
+
+
+def group_lanes(group: MemberGroup) -> GroupLanes:
+    """Every member of ``group`` on its own plant and noise seed, under every controller of the plan."""
     plan, scenario = group.plan, group.plan.scenario
-    lanes, tables, lane_member, outcomes = [], [], [], {}
+    out = GroupLanes([], [], [], {})
     nominal = plan.mill(plan.schedule)
     for member, draws in zip(group.members, group.draws):
         try:
             p = plan.mill(plan.member_schedule(draws))
         except MillsimError as exc:
             for name in plan.controllers:
-                outcomes[member, name] = MemberOutcome(member, name, "schedule", str(exc), None)
+                out.outcomes[member, name] = MemberOutcome(member, name, "schedule", str(exc), None)
             continue
-        tables.append(DisturbanceTable(scenario, p, trim_mill(p), plan.member_seed(member)))
+        out.tables.append(DisturbanceTable(scenario, p, trim_mill(p), plan.member_seed(member)))
         setup = nominal if plan.feedforward == "nominal" else None
         for name in plan.controllers:
             delay = plan.member_delay(draws)
-            lanes.append(BatchMember(p, group.designs[name], tables[-1], scenario.speed_cascade, delay, setup))
-            lane_member.append((member, name, len(tables) - 1))
+            out.lanes.append(BatchMember(p, group.designs[name], out.tables[-1], scenario.speed_cascade, delay, setup))
+            out.lane_member.append((member, name, len(out.tables) - 1))
+    return out
+
+
+def run_group(group: MemberGroup, progress: Callable[[float], None] | None = None) -> GroupOutcome:
+    """Run every member of ``group`` under every controller; ``progress(fraction)`` after each block."""
+    t0 = time.perf_counter()
+    plan, scenario = group.plan, group.plan.scenario
+    built = group_lanes(group)
+    lanes, tables, lane_member, outcomes = built.lanes, built.tables, built.lane_member, built.outcomes
     timing = {"engine": 0.0, "disturbances": 0.0, "reduction": 0.0}
     n_total = int(round(scenario.duration_s / scenario.control_period_s))
     if lanes:
