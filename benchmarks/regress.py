@@ -50,9 +50,12 @@ def timed_regress(dirs: list[str], report: Path, *flags: str) -> dict:
     return {
         "wall_s": round(wall, 2),
         "batch_s": round(summary["timing_s"]["batch"], 2),
+        "engine_s": round(summary["timing_s"]["engine"], 2),  # the runs' advances, summed over the workers
         "exit_code": code,
         "executor": summary["executor"],
+        "scenarios": summary["counts"]["scenarios"],
         "runs": summary["counts"]["runs"],
+        "runs_passed": summary["counts"]["runs_passed"],
     }
 
 
