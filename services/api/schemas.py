@@ -219,7 +219,9 @@ class RunPublic(BaseModel):
 class SweepCreate(_Request):
     """A sweep by name (a file of schedules/sweeps/) or inline (its scenario a shipped one), with overrides."""
 
-    sweep: fields.Name | dict[str, Any] = Field(description="a shipped sweep's name, or a definition as in schedules/sweeps/")
+    sweep: fields.Name | dict[str, Any] = Field(
+        description="a shipped sweep's name, or a definition as in schedules/sweeps/"
+    )
     schedule: Annotated[str, fields.plain(64)] | None = Field(
         None, description="stored schedule id or name, or a schedules/ file name; default: the scenario's own"
     )

@@ -210,3 +210,97 @@ def soak_section(root: Path) -> Section:
         return table(["figure", "measured"], rows) + "\n\n" + provenance(doc)
 
     return Section("bench:soak", render)
+
+
+def sweep_bench_section(root: Path) -> Section:
+    """``benchmarks/sweep.py --record``: the bar sweep against the bare batch engine, memory at two sizes, the
+    pool against Dask."""
+
+    def render() -> str:
+        doc = read_measurement(root, "sweep")
+        f = doc["figures"]
+        bar, memory, dask = f["bar"], f["memory"], f["dask"]
+        small, large = memory["runs"][0], memory["runs"][-1]
+        walls = dask["wall_s"]
+        rows = [
+            [
+                f"the bar sweep: {bar['members']} members of paper-fig5's looper (±20 % K, ±30 % E) × "
+                f"{', '.join(bar['controllers'])}, in one process, report included: member-seconds per wall second",
+                _sweep_cell(bar["sweep"]),
+            ],
+            ["the same sweep again, on the design cache it left", _sweep_cell(bar["sweep_designs_cached"])],
+            [
+                "the bare batch engine on the same lanes, in the same blocks (only the advances clocked)",
+                f"{bar['batch_engine']['member_seconds_per_wall_second']:g} ({bar['batch_engine']['engine_s']:g} s)",
+            ],
+            [
+                "`throughput_vs_batch_engine` (bar: at least 0.7), with the designs cached",
+                f"**{f['throughput_vs_batch_engine']:g}**, {f['throughput_vs_batch_engine_designs_cached']:g}",
+            ],
+            [
+                f"peak RSS of {small['members']} / {large['members']} members, each in a fresh process "
+                "(`peak_rss_ratio`, bar: at most 1.2)",
+                f"{small['peak_rss_mb']:g} / {large['peak_rss_mb']:g} MB: **{f['peak_rss_ratio']:g}** "
+                f"({small['rss_before_sweep_mb']:g} / {large['rss_before_sweep_mb']:g} MB before the sweep)",
+            ],
+            [
+                f"{dask['members']} members on the process pool of 2 / a LocalCluster of 1 / of 2 workers (wall)",
+                f"{walls['pool_2_workers']:g} / {walls['dask_1_worker']:g} / {walls['dask_2_workers']:g} s",
+            ],
+            [
+                "`dask_2_vs_1_worker`; every member's KPIs the same on all three",
+                f"**{f['dask_2_vs_1_worker']:g}×**; {'yes' if f['kpis_identical'] else '**no**'}",
+            ],
+        ]
+        return table(["figure", "measured"], rows) + "\n\n" + _load_line(f) + " " + provenance(doc)
+
+    return Section("bench:sweep", render)
+
+
+def _sweep_cell(s: dict) -> str:
+    parts = ", ".join(
+        f"{what} {s[key]:g} s"
+        for what, key in (
+            ("design", "design_s"),
+            ("engine", "engine_s"),
+            ("disturbances", "disturbances_s"),
+            ("KPI reduction", "reduction_s"),
+            ("report", "report_s"),
+        )
+    )
+    return f"{s['member_seconds_per_wall_second']:g} ({parts} of {s['wall_s']:g} s)"
+
+
+def _load_line(figures: dict) -> str:
+    return f"Load average {figures['load_average_1min']['start']:.1f} at the start (a shared machine)."
+
+
+def regress_bench_section(root: Path) -> Section:
+    """The nightly regression's wall time against its runs' engine time (``benchmarks/sweep.py --record``)."""
+
+    def render() -> str:
+        doc = read_measurement(root, "sweep")
+        f = doc["figures"]
+        r = f["regress"]
+        cold, warm = r["cold"], r["warm"]
+        both = lambda key, fmt="{:g}": [fmt.format(cold[key]), fmt.format(warm[key])]
+        rows = [
+            ["wall time, `millsim regress` end to end (s)", *both("wall_s")],
+            ["of which the designs and the runs (s)", *both("batch_s")],
+            ["engine time of the runs, summed over the workers (s)", *both("engine_s")],
+            [
+                "wall / engine (`regress_wall_over_engine`, bar: at most 2)",
+                f"{r['regress_cold_wall_over_engine']:g}",
+                f"**{r['regress_wall_over_engine']:g}**",
+            ],
+            ["runs passing their baselines", *(f"{c['runs_passed']} of {c['runs']}" for c in (cold, warm))],
+        ]
+        return (
+            table(["", "empty design cache", "the cache it left"], rows)
+            + f"\n\n{warm['scenarios']} scenarios on the {warm['executor']}. "
+            + _load_line(f)
+            + " "
+            + provenance(doc)
+        )
+
+    return Section("bench:regress", render)

@@ -21,7 +21,9 @@ from services.docs import findings
 from services.docs.bench_sections import (
     console_bench_section,
     plant_design_bench_section,
+    regress_bench_section,
     soak_section,
+    sweep_bench_section,
 )
 from services.docs.contract_sections import input_ranges_section
 from services.docs.control_sections import (
@@ -35,6 +37,7 @@ from services.docs.mixed_designs import mixed_designs_section
 from services.docs.plant_sections import plant_synth_section, plantwide_bars_section, plantwide_index_section
 from services.docs.regions import Tolerance
 from services.docs.scenario_sections import scenario_section, simulated_report
+from services.docs.sweep_sections import sweep_section
 from services.tables import format_trim_table
 
 
@@ -82,6 +85,7 @@ def readme_sections(root: Path) -> list[Section]:
     """Every generated region of the README, in the order they appear."""
     schedules = root / "schedules"
     scenarios = schedules / "scenarios"
+    sweeps = schedules / "sweeps"
     report = lambda name: simulated_report(scenarios / f"{name}.yaml")[0]
     paper_looper = lambda: {name: report(name) for name in ("paper-fig5", "matched-bias")}
     simulated = lambda path: simulated_report(path)[0]
@@ -104,9 +108,12 @@ def readme_sections(root: Path) -> list[Section]:
         findings.matched_bias_findings(scenarios / "matched-bias.yaml", simulated),
         scenario_section(scenarios, "plantwide-paper"),
         findings.mixed_design_losses(scenarios, simulated),
+        *(sweep_section(sweeps, name) for name in ("paper-looper-k-e", "medium-plantwide", "actuators-delay")),
+        sweep_bench_section(root),
         input_ranges_section(),
         console_bench_section(root),
         soak_section(root),
+        regress_bench_section(root),
         plant_synth_section(schedules),
         plantwide_bars_section(schedules, scenarios),
         plantwide_index_section(scenarios),
