@@ -10,10 +10,10 @@
   The numba kernel is compiled (or loaded from its cache) before any clock starts;
 * ``peak_rss_ratio``: the peak RSS (VmHWM) of the same sweep with ``--memory-members`` (default 100 and
   ``--members``), each alone in a fresh process, the larger over the smaller. Bar: at most 1.2;
-* ``dask_2_vs_1_worker``: a small sweep (``--dask-members``) on a Dask LocalCluster (loopback, no dashboard) of
-  one worker over two, beside the local process pool of two; every member's status and KPIs must be the same
-  on all three (``kpis_identical``). Each executor runs a small sweep first, untimed, so its workers have
-  imported millsim and loaded the kernel before the clock starts;
+* ``dask_2_vs_1_worker``: the bar sweep again (``--dask-members``, default 1000) on a Dask LocalCluster
+  (loopback, no dashboard) of one worker over two, beside the local process pool of two; every member's
+  status and KPIs must be the same on all three (``kpis_identical``). Each executor runs a small sweep
+  first, untimed, so its workers have imported millsim and loaded the kernel before the clock starts;
 * ``regress_wall_over_engine``: ``millsim regress`` (the shipped suite, the local pool over all cores) end to
   end, its wall time over the engine time of its runs (summed over the workers), on a warm design cache as a
   nightly job's stays from night to night; ``regress_cold_wall_over_engine`` the run before it, on an empty
@@ -247,7 +247,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser.add_argument("--record", action="store_true", help="write docs/measurements/sweep.json for make docs")
     parser.add_argument("--members", type=int, default=1000, help="members of the bar sweep (default 1000)")
     parser.add_argument("--memory-members", type=int, nargs=2, help="the two sizes compared (default 100, --members)")
-    parser.add_argument("--dask-members", type=int, default=100, help="members of the pool and Dask sweeps")
+    parser.add_argument("--dask-members", type=int, default=1000, help="members of the pool and Dask sweeps")
     parser.add_argument("--repeats", type=int, default=2, help="of the bar sweep and its peer, round-robin")
     parser.add_argument("--parts", nargs="+", choices=PARTS, default=list(PARTS))
     parser.add_argument("--memory-child", type=int, help=argparse.SUPPRESS)
