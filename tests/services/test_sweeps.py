@@ -71,7 +71,7 @@ def test_an_inline_sweep_on_a_shipped_scenario_and_its_cancellation(client):
         ({"sweep": "no-such"}, "sweep: 'no-such' is not a sweep in sweeps/ ("),
         ({**SMALL, "samples": 0}, "samples: Input should be greater than or equal to 1"),
         ({**SMALL, "samples": 10**7}, "samples: Input should be less than or equal to 100000"),
-        ({**SMALL, "controllers": ["hinf", "fuzzy"]}, "controllers.1: controller: unknown name 'fuzzy'"),
+        ({**SMALL, "controllers": ["hinf", "fuzzy"]}, "controllers.1: Input should be 'pid', "),
         (
             {**SMALL, "vary": ["stands.foo_mpa=±20%"]},
             "vary.0: stands.foo_mpa: foo_mpa is not a numeric field of the stand",
@@ -81,7 +81,7 @@ def test_an_inline_sweep_on_a_shipped_scenario_and_its_cancellation(client):
             "vary: stands.exit_thickness_mm.factor=0.6 makes the schedule invalid: stand F1: exit_thickness_mm=12",
         ),
         ({**SMALL, "samples": 90000}, "above the limit of 1e+06 s per sweep"),
-        ({**SMALL, "extra": 1}, "extra: Extra inputs are not permitted"),
+        ({**SMALL, "extra": 1}, "extra: unknown field"),
         (
             {"sweep": {"name": "x", "scenario": "../../etc/passwd", "vary": ["strip.width_mm=±5%"], "samples": 2}},
             "scenario: '../../etc/passwd' is not a shipped scenario",
