@@ -17,6 +17,7 @@ functions of the linear model, the options and the code, so they are cached by c
 import json
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field, replace
+from functools import cached_property
 from types import MappingProxyType
 
 import numpy as np
@@ -91,8 +92,9 @@ class LooperController:
     gamma_opt: float | None = None
     details: dict = field(default_factory=dict)
 
-    @property
+    @cached_property
     def G(self) -> np.ndarray:
+        """B+, computed once (every run and every batch member of a design packs it)."""
         return np.linalg.pinv(self.B)
 
     def summary(self) -> dict:

@@ -8,6 +8,7 @@ events (``set_setpoint``, ``switch_controller``, ``lose_angle_sensor``, ...) app
 exactly as they do to a run on its own, and a member's trajectory is the one it would have alone.
 """
 
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Protocol
@@ -17,6 +18,7 @@ import numpy as np
 from millsim.control.base import LooperController
 from millsim.errors import ScenarioError
 from millsim.params import MillParams
+from millsim.physics.trim import trim_mill
 from millsim.sim import kernel
 from millsim.sim.engine import Block, EngineArrays, Simulation, lane_records, member_block, recorded_periods
 from millsim.sim.tables import check_same_mill
@@ -61,6 +63,15 @@ class BatchSimulation:
     ):
         if not members:
             raise ScenarioError("members: a batch needs at least one member")
+        trims: dict[int, tuple] = {}  # members often share mills (a sweep's controllers, the nominal set-up)
+
+        def trim_of(p: MillParams | None):
+            if p is None:
+                return None
+            if id(p) not in trims:
+                trims[id(p)] = (p, trim_mill(p))  # p kept, so its id is not reused while the dict lives
+            return trims[id(p)][1]
+
         self.members = [
             Simulation(
                 m.params,
@@ -71,6 +82,7 @@ class BatchSimulation:
                 record_every=record_every,
                 control_delay_periods=m.control_delay_periods,
                 setup_params=m.setup_params,
+                trims=(trim_of(m.params), trim_of(m.setup_params)),
             )
             for m in members
         ]
@@ -87,6 +99,8 @@ class BatchSimulation:
         for b, sim in enumerate(self.members):
             sim.move_to(self.arrays, b, self)
         self.k = 0
+        self.engine_s = 0.0  # wall time in kernel.advance, all members together
+        self.finished = np.zeros(self.n_members, dtype=bool)  # members whose (shorter) run is over: finish()
 
     @property
     def n_members(self) -> int:
@@ -94,15 +108,20 @@ class BatchSimulation:
 
     @property
     def running(self) -> np.ndarray:
-        """Which members are still running (neither slack nor diverged)."""
-        return np.array([sim.status == kernel.OK for sim in self.members])
+        """Which members are still running (neither slack nor diverged, nor finished)."""
+        return np.array([sim.status == kernel.OK for sim in self.members]) & ~self.finished
+
+    def finish(self, b: int) -> None:
+        """Member ``b``'s run is over (it was shorter than the others'): it advances no further, its state and
+        status stay as they are."""
+        self.finished[b] = True
 
     def advance(self, n_periods: int) -> list[Block]:
         """Advance every running member ``n_periods`` control periods, its disturbances from its table."""
         lay = self.layout
         dist = np.zeros((n_periods, lay.n_disturbances, self.n_members))
         for b, (sim, table) in enumerate(zip(self.members, self.tables)):
-            if sim.status == kernel.OK:
+            if sim.status == kernel.OK and not self.finished[b]:
                 block = table.block(self.k, self.k + n_periods)
                 if block.shape != dist.shape[:2]:
                     raise ScenarioError(
@@ -111,10 +130,11 @@ class BatchSimulation:
                 dist[:, :, b] = block
         return self.advance_with(dist)
 
-    def release_records(self) -> None:
+    def release_records(self, if_unused: bool = False) -> None:
         """Say that nothing of the last advance's Blocks is in use any more, so the next advance may record into
-        the same memory (``EngineArrays.release_records``): what a consumer that reduces each block does."""
-        self.arrays.release_records()
+        the same memory (``EngineArrays.release_records``, ``if_unused`` too): what a consumer that reduces each
+        block does."""
+        self.arrays.release_records(if_unused)
 
     def advance_with(self, dist: np.ndarray) -> list[Block]:
         """Advance every running member through ``dist`` (n_periods, n_disturbances, n_members), SI.
@@ -123,14 +143,26 @@ class BatchSimulation:
         unless the last one was given back, ``release_records``); their references (``theta_ref`` ...) are
         read-only rows of one copy of the values during the block.
         """
+        lanes = self.advance_lanes(dist)
+        return [
+            member_block(lanes.member_views(b), b % lanes.width, lanes.member_periods(b), sim.bank, False)
+            for b, sim in enumerate(self.members)
+        ]
+
+    def advance_lanes(self, dist: np.ndarray) -> "LaneBlock":
+        """``advance_with``, its records given chunk by chunk with the member lane first instead of a Block per
+        member: what a consumer that reduces many members at once reads (``millsim.kpi_stream``)."""
         n_periods = dist.shape[0]
         if dist.shape[1:] != (self.layout.n_disturbances, self.n_members):
             raise ScenarioError(
                 f"dist: shape {dist.shape} is not (n_periods, {self.layout.n_disturbances}, {self.n_members})"
             )
         rec = self.arrays.records(self.k, n_periods, self.record_every)
+        # a finished member enters the kernel as stopped, so it does not move
         status = np.array([sim.status for sim in self.members], dtype=np.int64)
+        status[self.finished & (status == kernel.OK)] = kernel.DIVERGED
         done = np.zeros(self.n_members, dtype=np.int64)
+        started = time.perf_counter()
         kernel.advance(
             *self.arrays.kernel_arrays(),
             np.ascontiguousarray(dist, dtype=float),
@@ -142,14 +174,40 @@ class BatchSimulation:
             status,
             done,
         )
-        blocks, views = [], {}  # views: a chunk's lane_records, by (chunk, records), shared by its members
-        for b, sim in enumerate(self.members):
-            ks = recorded_periods(sim.k, int(done[b]), self.record_every)
-            c, lane = divmod(b, self.arrays.width)
-            if (c, ks.size) not in views:
-                views[c, ks.size] = lane_records(rec, self.arrays, c, ks.size)
-            blocks.append(member_block(views[c, ks.size], lane, ks, sim.bank, tile_references=False))
-            sim.k += int(done[b])
-            sim.status = int(status[b])
+        self.engine_s += time.perf_counter() - started
+        ks = recorded_periods(self.k, n_periods, self.record_every)
+        ceil = lambda k: -(-k // self.record_every)
+        counts = ceil(self.k + done) - ceil(self.k)  # the multiples of record_every in [k, k + done)
+        chunks = [lane_records(rec, self.arrays, c, ks.size) for c in range(rec.shape[0])]
+        for sim, periods, code, finished in zip(self.members, done, status, self.finished):
+            sim.k += int(periods)
+            sim.status = sim.status if finished else int(code)
         self.k += n_periods
-        return blocks
+        return LaneBlock(self.arrays.width, ks, counts, chunks, rec)
+
+
+@dataclass(frozen=True)
+class LaneBlock:
+    """One advance of a batch as the kernel recorded it, chunk by chunk with the member lane first.
+
+    ``chunks[c]`` holds the ``lane_records`` views (x, u, u0, u1, s) of members ``c * width`` to
+    ``c * width + width - 1``, each (width, count, ...); ``k`` (count,) are the periods the advance recorded
+    and ``counts[b]`` how many of them member ``b`` recorded: all of them, fewer if it stopped during the
+    advance, none if it had stopped before. ``records`` is the buffer itself, (n_chunks, n_rec, record_size *
+    width) in the kernel's layout (``kernel._record``), for compiled consumers. Both hold the buffer like Blocks do.
+    """
+
+    width: int
+    k: np.ndarray
+    counts: np.ndarray
+    chunks: list[tuple[np.ndarray, ...]]
+    records: np.ndarray
+
+    def member_views(self, b: int) -> tuple[np.ndarray, ...]:
+        """The chunk views that hold member ``b``, cut to the records it made (index them with ``b % width``)."""
+        count = int(self.counts[b])
+        return tuple(v[:, :count] for v in self.chunks[b // self.width])
+
+    def member_periods(self, b: int) -> np.ndarray:
+        """The periods member ``b`` recorded."""
+        return self.k[: self.counts[b]]

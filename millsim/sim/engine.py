@@ -8,6 +8,7 @@ advances many of them together through the same kernel.
 """
 
 import sys
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -77,16 +78,22 @@ class EngineArrays:
         self._lent = released if released is not None and released.shape == shape else np.empty(shape)
         return self._lent
 
-    def release_records(self) -> None:
+    def release_records(self, if_unused: bool = False) -> None:
         """Give the last record buffer back: nothing refers to it any more, so the next advance may write it.
 
         The consumer promises that no Block of it, view, pointer or buffer export is in use. Python
         references are counted, and a release while a Block or a view of one is alive is refused; a raw
-        pointer (ctypes, the buffer protocol) cannot be counted and is the consumer's to drop first.
+        pointer (ctypes, the buffer protocol) cannot be counted and is the consumer's to drop first. With
+        ``if_unused`` a buffer still referred to is kept instead (the next advance records into fresh memory):
+        for a consumer that keeps nothing but may run beside a sampling profiler (a Dask worker's), whose
+        snapshot of a returned frame keeps that frame's views alive for a moment.
         """
         if self._lent is None:
             return
         holders = sys.getrefcount(self._lent) - sys.getrefcount(self._probe)
+        if holders > 0 and if_unused:
+            self._lent = None
+            return
         if holders > 0:
             raise MillsimError(f"release_records: {holders} references to the last records are alive (Blocks, views)")
         self._released, self._lent = self._lent, None
@@ -174,18 +181,22 @@ class Simulation:
         record_every: int = 1,
         control_delay_periods: int = 0,
         setup_params: MillParams | None = None,
+        trims: tuple[OperatingPoint, OperatingPoint | None] | None = None,
     ):
         if len(controllers) != p.n_loopers:
             raise ScenarioError(f"controllers: {len(controllers)} given for {p.n_loopers} loopers")
         if setup_params is not None:
             check_same_mill(p, setup_params, "setup_params")
         self.params, self.setup_params = p, setup_params
+        # the trims of p and setup_params, from a caller that has them already (a batch whose members share mills)
+        op, self._setup_op = trims or (trim_mill(p), None if setup_params is None else trim_mill(setup_params))
         self.layout = layout_of(p)
-        self.op = trim_mill(p)
+        self.op = op
         self.controllers = list(controllers)
         self.period_s, self.substeps, self.record_every = period_s, substeps, record_every
         self.k = 0
         self.status = kernel.OK
+        self.engine_s = 0.0  # wall time in kernel.advance (alone; a batch keeps its own)
         self.batch = None  # the BatchSimulation whose arrays hold this run, once it joins one
         self._bind(EngineArrays(1, p.n_stands), 0)
         self._views[0][:] = self.op.x
@@ -233,7 +244,7 @@ class Simulation:
 
     def feedforward(self) -> OperatingPoint:
         """The operating point the feed-forward comes from: the trim of ``setup_params``, or of the plant."""
-        return self.op if self.setup_params is None else trim_mill(self.setup_params)
+        return self.op if self._setup_op is None else self._setup_op
 
     @property
     def t_s(self) -> float:
@@ -247,6 +258,7 @@ class Simulation:
         n = dist.shape[0]
         rec = self._arrays.records(self.k, n, self.record_every)
         status, done = np.zeros(1, dtype=np.int64), np.zeros(1, dtype=np.int64)
+        started = time.perf_counter()
         kernel.advance(
             *self._arrays.kernel_arrays(),
             np.ascontiguousarray(dist, dtype=float).reshape(n, lay.n_disturbances, 1),
@@ -258,6 +270,7 @@ class Simulation:
             status,
             done,
         )
+        self.engine_s += time.perf_counter() - started
         ks = recorded_periods(self.k, int(done[0]), self.record_every)
         block = member_block(lane_records(rec, self._arrays, 0, ks.size), 0, ks, self.bank)
         self.k += int(done[0])
@@ -282,6 +295,7 @@ class Simulation:
         p = apply_setpoint(self.params, number, theta_rad, sigma_pa)
         if self.setup_params is not None:
             self.setup_params = apply_setpoint(self.setup_params, number, theta_rad, sigma_pa)
+            self._setup_op = trim_mill(self.setup_params)
         self.params, self.op = p, trim_mill(p)
         ff = self.feedforward()
         self.bank.theta_ref[:] = p.loopers.theta_ref_rad

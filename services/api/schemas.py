@@ -8,6 +8,7 @@ from millsim import fields
 from millsim.control.base import CONTROLLERS
 from millsim.fields import LooperKey, Seed, bounds
 from millsim.setpoint import SetpointRequest
+from millsim.sweep.definition import Samples, VariationText
 from services.schedule_store import SCHEDULE_ID
 from services.settings import LIVE_CONTROLLER
 
@@ -210,6 +211,42 @@ class RunPublic(BaseModel):
     kpis: dict[str, Any] | None = Field(description="compare_controllers report: KPIs per controller set")
     channels: dict[str, int] = Field(description="archive topic -> message count")
     archive_url: str | None
+
+
+# --- robustness sweeps -----------------------------------------------------------------------------------
+
+
+class SweepCreate(_Request):
+    """A sweep by name (a file of schedules/sweeps/) or inline (its scenario a shipped one), with overrides."""
+
+    sweep: fields.Name | dict[str, Any] = Field(
+        description="a shipped sweep's name, or a definition as in schedules/sweeps/"
+    )
+    schedule: Annotated[str, fields.plain(64)] | None = Field(
+        None, description="stored schedule id or name, or a schedules/ file name; default: the scenario's own"
+    )
+    vary: Annotated[list[VariationText], Field(min_length=1, max_length=64)] | None = Field(
+        None, description="FIELD=SPEC, replaces the sweep's"
+    )
+    samples: Samples | None = None
+    controllers: Annotated[list[ControllerName], Field(min_length=1, max_length=16)] | None = Field(
+        None, description="replaces the sweep's"
+    )
+    seed: Seed | None = Field(None, description="draws and noise")
+
+
+class SweepPublic(BaseModel):
+    id: str
+    status: Literal["queued", "running", "done", "failed", "cancelled"]
+    progress: float
+    sweep: str
+    created_utc: str
+    started_utc: str | None
+    finished_utc: str | None
+    message: str
+    summary: dict[str, Any] | None = Field(description="the JSON of millsim sweep --json, once done")
+    report_url: str | None = Field(description="the HTML report, once done")
+    members_url: str | None = Field(description="the CSV of every member and controller, once done")
 
 
 # --- probes and catalog ----------------------------------------------------------------------------------
