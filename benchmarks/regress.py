@@ -24,6 +24,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from services.cli import build_parser  # noqa: E402 - after the path insert above
+from services.regress.executors import loopback_cluster  # noqa: E402
 from services.regress.run import regress  # noqa: E402
 
 
@@ -60,16 +61,7 @@ def timed_regress(dirs: list[str], report: Path, *flags: str) -> dict:
 
 
 def cluster_run(dirs: list[str], report: Path, workers: int) -> dict:
-    from distributed import LocalCluster
-
-    with LocalCluster(
-        n_workers=workers,
-        threads_per_worker=1,
-        processes=True,
-        host="127.0.0.1",
-        dashboard_address=None,
-        silence_logs=40,
-    ) as cluster:
+    with loopback_cluster(workers) as cluster:
         return timed_regress(dirs, report, "--dask", cluster.scheduler_address)
 
 

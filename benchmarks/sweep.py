@@ -183,9 +183,7 @@ def timed_on(executor, members: int) -> tuple[float, list]:
 
 
 def dask_part(members: int, tmp: Path) -> dict:
-    from distributed import LocalCluster
-
-    from services.regress.executors import DaskCluster
+    from services.regress.executors import DaskCluster, loopback_cluster  # dask: only this part pays its import
 
     walls, outcomes = {}, {}
     with cache_dir(tmp / "warm-cache"):
@@ -193,14 +191,7 @@ def dask_part(members: int, tmp: Path) -> dict:
             walls["pool_2_workers"], outcomes["pool"] = timed_on(pool, members)
         for workers in (1, 2):
             with (
-                LocalCluster(
-                    n_workers=workers,
-                    threads_per_worker=1,
-                    processes=True,
-                    host="127.0.0.1",
-                    dashboard_address=None,
-                    silence_logs=40,
-                ) as cluster,
+                loopback_cluster(workers) as cluster,
                 DaskCluster(cluster.scheduler_address) as client,
             ):
                 key = f"dask_{workers}_worker{'s' if workers > 1 else ''}"

@@ -17,7 +17,6 @@ from pydantic import (
     ConfigDict,
     Discriminator,
     Field,
-    ValidationError,
     field_validator,
     model_validator,
 )
@@ -29,7 +28,7 @@ from millsim.errors import MillsimError, ScenarioError, shown
 from millsim.fields import AngleDeg, Bool, DurationS, LooperKey, LooperNumber, Seed, TensionMpa, Text, TimeS, bounds
 from millsim.schedule import load_schedule
 from millsim.sim.slots import MAX_DELAY_PERIODS
-from millsim.validation import describe_validation_error
+from millsim.validation import validate_document
 
 # a disturbance's size in its channel's unit (kN*m, cm/s, mm, MPa): finite, and far beyond any real one
 Amplitude = Annotated[float, bounds(-1e4, 1e4)]
@@ -277,12 +276,7 @@ class Scenario(_Model):
 
 def parse_scenario(doc) -> Scenario:
     """Validate a scenario document or raise a one-line ScenarioError naming the field."""
-    if not isinstance(doc, dict):
-        raise ScenarioError("scenario: expected a mapping at the top level")
-    try:
-        return Scenario.model_validate(doc)
-    except ValidationError as exc:
-        raise ScenarioError(describe_validation_error(exc)) from None
+    return validate_document(Scenario, doc, "scenario", ScenarioError)
 
 
 def load_scenario(path: str | Path) -> Scenario:

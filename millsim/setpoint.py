@@ -13,7 +13,7 @@ millsim.errors.SetpointError: theta_deg: Input should be a valid number
 import math
 from typing import Any
 
-from pydantic import BaseModel, ConfigDict, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, model_validator
 
 from millsim.errors import MillsimError, SetpointError
 from millsim.fields import AngleDeg, TensionMpa
@@ -21,7 +21,7 @@ from millsim.params import MillParams
 from millsim.physics.looper import roll_lift_m
 from millsim.physics.trim import trim_mill
 from millsim.units import DEG, MPA
-from millsim.validation import describe_validation_error
+from millsim.validation import validate_document
 
 # tension stays below this fraction of the downstream stand's deformation resistance
 MAX_TENSION_FRACTION = 0.3
@@ -44,12 +44,7 @@ class SetpointRequest(BaseModel):
 
 def parse_setpoint(doc: Any) -> SetpointRequest:
     """Validate a setpoint document (a dict from JSON) or raise a one-line SetpointError naming the field."""
-    if not isinstance(doc, dict):
-        raise SetpointError("setpoint: expected a JSON object")
-    try:
-        return SetpointRequest.model_validate(doc)
-    except ValidationError as exc:
-        raise SetpointError(describe_validation_error(exc)) from None
+    return validate_document(SetpointRequest, doc, "setpoint", SetpointError, shape="a JSON object")
 
 
 def apply_setpoint(

@@ -14,14 +14,28 @@ kind: Input should be a valid integer, unable to parse string as an integer
 """
 
 from collections.abc import Mapping
-from typing import Any
+from typing import Any, TypeVar
 
-from pydantic import ValidationError
+from pydantic import BaseModel, ValidationError
 
-from millsim.errors import shown
+from millsim.errors import MillsimError, shown
+
+M = TypeVar("M", bound=BaseModel)
 
 _PLAIN = {"missing": "required field is missing", "extra_forbidden": "unknown field"}
 MAX_MESSAGE_CHARS = 200
+
+
+def validate_document(
+    model: type[M], doc: Any, what: str, error: type[MillsimError], shape: str = "a mapping at the top level"
+) -> M:
+    """``doc`` (a dict from YAML or JSON) as ``model``, or ``error`` in one line naming the field."""
+    if not isinstance(doc, dict):
+        raise error(f"{what}: expected {shape}")
+    try:
+        return model.model_validate(doc)
+    except ValidationError as exc:
+        raise error(describe_validation_error(exc)) from None
 
 
 def describe_validation_error(exc: ValidationError, doc: Any = None) -> str:

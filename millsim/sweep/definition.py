@@ -15,13 +15,13 @@ millsim.errors.ScenarioError: samples: Input should be greater than or equal to 
 from pathlib import Path
 from typing import Annotated, Literal
 
-from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field
 
 from millsim import fields
 from millsim.documents import read_yaml
 from millsim.errors import ScenarioError
 from millsim.sweep.spec import Variation, parse_variation
-from millsim.validation import describe_validation_error
+from millsim.validation import validate_document
 
 MAX_SAMPLES = 100_000  # members; more is a study of its own, run as several sweeps
 Samples = Annotated[int, fields.whole(1, MAX_SAMPLES, "members of the hypercube")]
@@ -68,12 +68,7 @@ class SweepDefinition(BaseModel):
 
 def parse_sweep(doc) -> SweepDefinition:
     """Validate a sweep document or raise a one-line ScenarioError naming the field."""
-    if not isinstance(doc, dict):
-        raise ScenarioError("sweep: expected a mapping at the top level")
-    try:
-        return SweepDefinition.model_validate(doc)
-    except ValidationError as exc:
-        raise ScenarioError(describe_validation_error(exc)) from None
+    return validate_document(SweepDefinition, doc, "sweep", ScenarioError)
 
 
 def load_sweep(path: str | Path) -> SweepDefinition:

@@ -81,6 +81,21 @@ class DaskCluster:
         self.close()
 
 
+def loopback_cluster(workers: int):
+    """A Dask ``LocalCluster`` of ``workers`` single-threaded processes on 127.0.0.1, the shape of the deployed
+    cluster, with no dashboard (its default port 8787 may be taken) and quiet logs: for tests and benchmarks."""
+    from distributed import LocalCluster
+
+    return LocalCluster(
+        n_workers=workers,
+        threads_per_worker=1,
+        processes=True,
+        host="127.0.0.1",
+        dashboard_address=None,
+        silence_logs=40,
+    )
+
+
 class InProcess:
     """Runs each task at once, in this process, as it is submitted (a run worker, the docs build, small tests)."""
 

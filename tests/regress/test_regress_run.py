@@ -6,10 +6,9 @@ import shutil
 import xml.etree.ElementTree as ET
 
 import pytest
-from distributed import LocalCluster
 
 from services.cli import main
-from services.regress.executors import LocalPool
+from services.regress.executors import LocalPool, loopback_cluster
 from services.regress.run import regress
 from tests.conftest import SCENARIOS, SCHEDULES
 from tests.regress.conftest import (
@@ -128,9 +127,7 @@ def test_worsened_ismc_fails_where_it_matters_and_names_the_loopers(suite_dir, t
 @pytest.fixture(scope="module")
 def cluster():
     """Two single-threaded worker processes on 127.0.0.1, the shape of the deployed Dask cluster."""
-    with LocalCluster(
-        n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None, silence_logs=40
-    ) as c:
+    with loopback_cluster(2) as c:
         yield c
 
 

@@ -9,7 +9,6 @@ import re
 
 import numpy as np
 import pytest
-from distributed import LocalCluster
 
 from millsim.kpi import run_kpis
 from millsim.physics.trim import trim_mill
@@ -22,7 +21,7 @@ from millsim.sweep.definition import parse_sweep
 from millsim.sweep.members import MemberGroup, run_group
 from millsim.sweep.plan import plan_sweep
 from services.cli import build_parser, main
-from services.regress.executors import DaskCluster, InProcess, LocalPool
+from services.regress.executors import DaskCluster, InProcess, LocalPool, loopback_cluster
 from services.sweep.command import sweep_command
 from services.sweep.run import run_sweep
 from tests.conftest import SCENARIOS, SCHEDULES
@@ -93,9 +92,7 @@ def test_a_member_is_the_same_in_any_group():
 
 @pytest.fixture(scope="module")
 def cluster():
-    with LocalCluster(
-        n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None, silence_logs=40
-    ) as c:
+    with loopback_cluster(2) as c:
         yield c
 
 
