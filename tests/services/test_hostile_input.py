@@ -50,6 +50,8 @@ REST_CASES = {
     "deep JSON": ("POST", "/schedules", b"[" * 100_000 + b"]" * 100_000, JSON, 422, "body: nested deeper than 32"),
     "deep YAML": ("POST", "/schedules", b"[" * 100_000 + b"]" * 100_000, YAML, 422, "body: nested deeper than 32"),
     "deep JSON run": ("POST", "/runs", b'{"scenario": ' + b"[" * 100_000 + b"]" * 100_000 + b"}", JSON, 422, "body:"),
+    "deep JSON sweep": ("POST", "/sweeps", b'{"sweep": ' + b"[" * 100_000 + b"]" * 100_000 + b"}", JSON, 422, "body:"),
+    "malformed sweep": ("POST", "/sweeps", b'{"sweep": "paper-looper-k-e",}', JSON, 422, "body: not valid JSON"),
     "tiny archive rate": (
         "POST",
         "/runs",

@@ -4,12 +4,13 @@ from fastapi import APIRouter, Request, Response, status
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import FileResponse
 
+from services.api.bodies import DocumentRoute
 from services.api.deps import JobsDep, Mutating, SettingsDep, StoreDep
 from services.api.routes.runs import progress_stream, sse_response
 from services.api.schemas import Problem, SweepCreate, SweepPublic
 from services.runs.sweep_job import prepare_sweep
 
-router = APIRouter(prefix="/sweeps", tags=["sweeps"])
+router = APIRouter(prefix="/sweeps", tags=["sweeps"], route_class=DocumentRoute)
 KIND = "sweep"
 
 
