@@ -20,6 +20,8 @@ from services.analysis import (
 from services.docs import findings
 from services.docs.bench_sections import (
     console_bench_section,
+    engine_section,
+    live_bench_section,
     plant_design_bench_section,
     regress_bench_section,
     soak_section,
@@ -111,6 +113,7 @@ def readme_sections(root: Path) -> list[Section]:
         *(sweep_section(sweeps, name) for name in ("paper-looper-k-e", "medium-plantwide", "actuators-delay")),
         sweep_bench_section(root),
         input_ranges_section(),
+        live_bench_section(root),
         console_bench_section(root),
         soak_section(root),
         regress_bench_section(root),
@@ -120,4 +123,5 @@ def readme_sections(root: Path) -> list[Section]:
         scenario_section(scenarios, "plantwide-thin", figure=False),
         scenario_section(scenarios, "plantwide-agc", figure=False),
         plant_design_bench_section(root),
+        engine_section(root),
     ]
