@@ -84,7 +84,7 @@ def schedule_check_section(schedules: Path, name: str) -> Section:
 
 
 def readme_sections(root: Path) -> list[Section]:
-    """Every generated region of the README, in the order they appear."""
+    """Every generated region of the README (each is found by its name; the list is grouped by topic)."""
     schedules = root / "schedules"
     scenarios = schedules / "scenarios"
     sweeps = schedules / "sweeps"
