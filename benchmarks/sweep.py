@@ -35,14 +35,11 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
-
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from benchmarks.regress import cache_dir, timed_regress  # noqa: E402 - after the path insert above
 from millsim.control.cache import forget_in_memory  # noqa: E402
-from millsim.signals import DisturbanceBatch  # noqa: E402
 from millsim.sim.batch import BatchSimulation  # noqa: E402
 from millsim.sweep.members import BLOCK_PERIODS as SWEEP_BLOCK_PERIODS  # noqa: E402
 from millsim.sweep.members import group_lanes  # noqa: E402
@@ -100,9 +97,9 @@ def timed_engine_peer(members: int, cache: Path) -> dict:
             substeps=scenario.substeps,
             record_every=scenario.record_every,
         )
-        sampler, table_of_lane = DisturbanceBatch(built.tables), np.array([t for _, _, t in built.lane_member])
+        sampler = built.disturbances()
         for k0 in range(0, n_total, SWEEP_BLOCK_PERIODS):
-            dist = np.take(sampler.block(k0, min(k0 + SWEEP_BLOCK_PERIODS, n_total)), table_of_lane, axis=2)
+            dist = sampler.block(k0, min(k0 + SWEEP_BLOCK_PERIODS, n_total))
             start = time.perf_counter()
             batch.advance_lanes(dist)
             engine_s += time.perf_counter() - start

@@ -7,7 +7,7 @@ order or process asks for it. ``DisturbanceBatch`` gives the blocks of many tabl
 members of a sweep) side by side, the same values at a fraction of the cost.
 """
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -91,36 +91,41 @@ class DisturbanceBatch:
     The tables differ in their seeds and mills; a signal that depends on neither (constant, sine, ramp) is
     computed once for all of them, and the noise of every table is taken from their stacked sequences in one
     step. Each entry adds its channels in the order its own table does, so the sums are the same to the bit.
+
+    ``lanes[i]`` is the table that entry ``i`` of a block draws from (default: one entry per table): a sweep's
+    lanes are its members under each controller, and lanes of one member share its table, so a block is laid
+    out for the engine as it is made, not gathered afterwards.
     """
 
-    def __init__(self, tables: list[DisturbanceTable]):
+    def __init__(self, tables: list[DisturbanceTable], lanes: Sequence[int] | None = None):
         first = tables[0]
         for i, table in enumerate(tables):
             same = table.scenario == first.scenario and table.layout == first.layout
             if not same or len(table.channels) != len(first.channels):
                 raise ScenarioError(f"tables.{i}: not a table of the first one's scenario on the same mill layout")
         self.tables, self.layout, self.period_s = tables, first.layout, first.period_s
+        self.lanes = np.arange(len(tables)) if lanes is None else np.asarray(lanes, dtype=int)
         self._noise = {
-            c: np.stack([_held(t.channels[c]) for t in tables])
+            c: np.stack([_held(t.channels[c]) for t in tables])[self.lanes]
             for c, ch in enumerate(first.channels)
             if isinstance(ch.signal, _HeldNoise)
         }
 
     def block(self, k0: int, k1: int) -> np.ndarray:
-        """The disturbances of periods ``k0 <= k < k1`` of every table, (k1 - k0, n_disturbances, n_tables)."""
+        """The disturbances of periods ``k0 <= k < k1`` of every lane, (k1 - k0, n_disturbances, n_lanes)."""
         t = np.arange(k0, k1) * self.period_s
-        out = np.zeros((k1 - k0, self.layout.n_disturbances, len(self.tables)))
+        out = np.zeros((k1 - k0, self.layout.n_disturbances, self.lanes.size))
         for c, ch in enumerate(self.tables[0].channels):
             first = ch.active(t)
             if first == t.size:
                 continue
             tau = t[first:] - ch.clock_origin_s
             if ch.kind in SAME_ON_EVERY_TARGET:
-                values = np.broadcast_to(ch.values(tau)[:, None], (tau.size, len(self.tables)))
+                values = ch.values(tau)[:, None]
             elif isinstance(ch.signal, _HeldNoise):
                 values = ch.scale * self._noise[c][:, ch.signal.indices(tau)].T
             else:
-                values = np.column_stack([table.channels[c].values(tau) for table in self.tables])
+                values = np.column_stack([table.channels[c].values(tau) for table in self.tables])[:, self.lanes]
             for column in ch.columns:
                 out[first:, column, :] += values
         return out
@@ -167,7 +172,7 @@ def _compile(index, dist, scenario, p, op, layout, seed) -> list[_Channel]:
     groups = [targets] if shared else [[target] for target in targets]
     channels = []
     for group in groups:
-        fn = _signal(dist, group[0], scenario, p, op, np.random.default_rng([seed, index, group[0]]))
+        fn = _signal(dist, group[0], scenario, p, op, [seed, index, group[0]])
         channels.append(
             _Channel(
                 [_column(layout, dist.channel, target) for target in group],
@@ -181,13 +186,16 @@ def _compile(index, dist, scenario, p, op, layout, seed) -> list[_Channel]:
     return channels
 
 
-def _signal(dist: Disturbance, target: int, scenario: Scenario, p: MillParams, op: OperatingPoint, rng):
+def _signal(dist: Disturbance, target: int, scenario: Scenario, p: MillParams, op: OperatingPoint, seed: list[int]):
+    """The signal's function of its clock; ``seed`` seeds its noise, if it draws any (a generator costs more than
+    most signals)."""
     sig = dist.signal
     if sig.kind == "constant":
         return lambda tau: np.full_like(tau, sig.value)
     if sig.kind == "sine":
         return lambda tau: sig.amplitude * np.sin(sig.frequency_rad_s * tau + sig.phase_rad)
     if sig.kind == "noise":
+        rng = np.random.default_rng(seed)
         return _HeldNoise(
             rng.uniform(sig.low, sig.high, int(scenario.duration_s / sig.sample_period_s) + 2), sig.sample_period_s
         )

@@ -18,7 +18,7 @@ import numpy as np
 from millsim.control.base import LooperController
 from millsim.errors import ScenarioError
 from millsim.params import MillParams
-from millsim.physics.trim import trim_mill
+from millsim.physics.trim import OperatingPoint, trim_mill
 from millsim.sim import kernel
 from millsim.sim.engine import Block, EngineArrays, Simulation, lane_records, member_block, recorded_periods
 from millsim.sim.tables import check_same_mill
@@ -37,6 +37,8 @@ class BatchMember:
     its disturbances; its speed cascade, computation delay and set-up model (``Simulation``'s arguments of
     the same names).
 
+    ``trim``: the trim of ``params``, if the caller has it (a sweep made it for the member's disturbances).
+
     ``setup_params`` None: the feed-forward is the member's own trim, as if the set-up model knew the plant.
     ``setup_params`` another mill (the nominal schedule of a sweep): the feed-forward is that mill's trim,
     and the controllers must make up for a set-up model that does not know the true plant.
@@ -48,6 +50,7 @@ class BatchMember:
     cascade: bool = False
     control_delay_periods: int = 0
     setup_params: MillParams | None = None
+    trim: OperatingPoint | None = None
 
 
 class BatchSimulation:
@@ -63,15 +66,14 @@ class BatchSimulation:
     ):
         if not members:
             raise ScenarioError("members: a batch needs at least one member")
-        trims: dict[int, tuple] = {}  # members often share mills (a sweep's controllers, the nominal set-up)
-
-        def trim_of(p: MillParams | None):
-            if p is None:
-                return None
-            if id(p) not in trims:
-                trims[id(p)] = (p, trim_mill(p))  # p kept, so its id is not reused while the dict lives
-            return trims[id(p)][1]
-
+        first = members[0].params
+        for i, m in enumerate(members):
+            check_same_mill(first, m.params, f"members.{i}.params")
+            sampled = getattr(m.disturbances, "period_s", period_s)
+            if abs(sampled - period_s) > 1e-8 + 1e-5 * abs(period_s):  # np.isclose, at a tenth of its cost
+                raise ScenarioError(f"members.{i}.disturbances: sampled every {sampled:g} s, not every {period_s:g} s")
+        self.arrays = EngineArrays(len(members), first.n_stands)
+        trims = _Trims()  # members often share mills (a sweep's controllers, the nominal set-up)
         self.members = [
             Simulation(
                 m.params,
@@ -82,22 +84,16 @@ class BatchSimulation:
                 record_every=record_every,
                 control_delay_periods=m.control_delay_periods,
                 setup_params=m.setup_params,
-                trims=(trim_of(m.params), trim_of(m.setup_params)),
+                trims=(trims.of(m.params, m.trim), trims.of(m.setup_params)),
+                home=(self.arrays, b),
             )
-            for m in members
+            for b, m in enumerate(members)
         ]
+        for sim in self.members:
+            sim.batch = self
         self.tables = [m.disturbances for m in members]
-        first = self.members[0]
-        for i, (sim, table) in enumerate(zip(self.members, self.tables)):
-            check_same_mill(first.params, sim.params, f"members.{i}.params")
-            sampled = getattr(table, "period_s", period_s)
-            if not np.isclose(sampled, period_s):
-                raise ScenarioError(f"members.{i}.disturbances: sampled every {sampled:g} s, not every {period_s:g} s")
-        self.layout = first.layout
+        self.layout = self.members[0].layout
         self.period_s, self.substeps, self.record_every = period_s, substeps, record_every
-        self.arrays = EngineArrays(len(self.members), self.layout.n_stands)
-        for b, sim in enumerate(self.members):
-            sim.move_to(self.arrays, b, self)
         self.k = 0
         self.engine_s = 0.0  # wall time in kernel.advance, all members together
         self.finished = np.zeros(self.n_members, dtype=bool)  # members whose (shorter) run is over: finish()
@@ -184,6 +180,20 @@ class BatchSimulation:
             sim.status = sim.status if finished else int(code)
         self.k += n_periods
         return LaneBlock(self.arrays.width, ks, counts, chunks, rec)
+
+
+class _Trims:
+    """The trims of the mills of a batch, each made once however many members share the mill."""
+
+    def __init__(self):
+        self._known: dict[int, tuple[MillParams, OperatingPoint]] = {}
+
+    def of(self, p: MillParams | None, known: OperatingPoint | None = None) -> OperatingPoint | None:
+        if p is None:
+            return None
+        if id(p) not in self._known:
+            self._known[id(p)] = (p, known or trim_mill(p))  # p kept, so its id is not reused while we live
+        return self._known[id(p)][1]
 
 
 @dataclass(frozen=True)

@@ -182,6 +182,7 @@ class Simulation:
         control_delay_periods: int = 0,
         setup_params: MillParams | None = None,
         trims: tuple[OperatingPoint, OperatingPoint | None] | None = None,
+        home: tuple["EngineArrays", int] | None = None,
     ):
         if len(controllers) != p.n_loopers:
             raise ScenarioError(f"controllers: {len(controllers)} given for {p.n_loopers} loopers")
@@ -197,8 +198,9 @@ class Simulation:
         self.k = 0
         self.status = kernel.OK
         self.engine_s = 0.0  # wall time in kernel.advance (alone; a batch keeps its own)
-        self.batch = None  # the BatchSimulation whose arrays hold this run, once it joins one
-        self._bind(EngineArrays(1, p.n_stands), 0)
+        self.batch = None  # the BatchSimulation that advances this run, if it is a member of one
+        # where the run's state lives: member b of a batch's arrays (home), or arrays of its own
+        self._bind(*(home or (EngineArrays(1, p.n_stands), 0)))
         self._views[0][:] = self.op.x
         self._views[2][...] = pack_bank(p, self.feedforward(), controllers, cascade, control_delay_periods).table
         self._views[3][...] = pack_plant(p)
@@ -207,13 +209,6 @@ class Simulation:
         self._arrays, self._member = arrays, b
         self._views = arrays.member(b)
         self._bank = Bank(self._views[2])
-
-    def move_to(self, arrays: EngineArrays, b: int, batch) -> None:
-        """Copy this run into member ``b`` of ``arrays`` and keep it there (``batch`` advances it from now on)."""
-        for mine, theirs in zip(self._views, arrays.member(b)):
-            theirs[...] = mine
-        self._bind(arrays, b)
-        self.batch = batch
 
     @property
     def x(self) -> np.ndarray:

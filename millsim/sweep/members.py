@@ -17,6 +17,7 @@ from millsim.batch_runner import drive_batch
 from millsim.control.base import LooperController
 from millsim.errors import MillsimError
 from millsim.kpi_stream import KpiAccumulator
+from millsim.params import MillParams
 from millsim.physics.trim import trim_mill
 from millsim.runner import apply_event, design_looper, event_period, scenario_options
 from millsim.scenario import Event
@@ -74,31 +75,38 @@ class GroupOutcome:
 @dataclass(frozen=True)
 class GroupLanes:
     """A group made into the engine's lanes: one per member and controller (``lane_member``: member, controller
-    and the index of its member's disturbance table), and the outcomes of members whose schedule failed."""
+    and the index of its member's disturbance table), the outcomes of members whose schedule failed, and the
+    nominal mill (the set-up model's, and the one a controller event's design is made at)."""
 
     lanes: list[BatchMember]
     tables: list[DisturbanceTable]
     lane_member: list[tuple[int, str, int]]
     outcomes: dict[tuple[int, str], MemberOutcome]
+    nominal: MillParams
+
+    def disturbances(self) -> DisturbanceBatch:
+        """The lanes' disturbances, block by block: a member's lanes share its table."""
+        return DisturbanceBatch(self.tables, [t for _, _, t in self.lane_member])
 
 
 def group_lanes(group: MemberGroup) -> GroupLanes:
     """Every member of ``group`` on its own plant and noise seed, under every controller of the plan."""
     plan, scenario = group.plan, group.plan.scenario
-    out = GroupLanes([], [], [], {})
-    nominal = plan.mill(plan.schedule)
+    out = GroupLanes([], [], [], {}, plan.mill(plan.schedule))
+    setup = out.nominal if plan.feedforward == "nominal" else None
     for member, draws in zip(group.members, group.draws):
         try:
             p = plan.mill(plan.member_schedule(draws))
+            op = trim_mill(p)
         except MillsimError as exc:
             for name in plan.controllers:
                 out.outcomes[member, name] = MemberOutcome(member, name, "schedule", str(exc), None)
             continue
-        out.tables.append(DisturbanceTable(scenario, p, trim_mill(p), plan.member_seed(member)))
-        setup = nominal if plan.feedforward == "nominal" else None
+        out.tables.append(DisturbanceTable(scenario, p, op, plan.member_seed(member)))
+        delay = plan.member_delay(draws)
         for name in plan.controllers:
-            delay = plan.member_delay(draws)
-            out.lanes.append(BatchMember(p, group.designs[name], out.tables[-1], scenario.speed_cascade, delay, setup))
+            lane = BatchMember(p, group.designs[name], out.tables[-1], scenario.speed_cascade, delay, setup, op)
+            out.lanes.append(lane)
             out.lane_member.append((member, name, len(out.tables) - 1))
     return out
 
@@ -108,33 +116,29 @@ def run_group(group: MemberGroup, progress: Callable[[float], None] | None = Non
     t0 = time.perf_counter()
     plan, scenario = group.plan, group.plan.scenario
     built = group_lanes(group)
-    lanes, tables, lane_member, outcomes = built.lanes, built.tables, built.lane_member, built.outcomes
     timing = {"engine": 0.0, "disturbances": 0.0, "reduction": 0.0}
     n_total = int(round(scenario.duration_s / scenario.control_period_s))
-    if lanes:
-        _run_lanes(group, lanes, tables, lane_member, outcomes, timing, progress, n_total)
-    ordered = [outcomes[m, name] for m in group.members for name in plan.controllers]
+    if built.lanes:
+        _run_lanes(group, built, timing, progress, n_total)
+    ordered = [built.outcomes[m, name] for m in group.members for name in plan.controllers]
     wall = time.perf_counter() - t0
-    member_s = len(lanes) * scenario.duration_s
+    member_s = len(built.lanes) * scenario.duration_s
     return GroupOutcome(ordered, member_s, wall, timing["engine"], timing["disturbances"], timing["reduction"])
 
 
-def _run_lanes(group, lanes, tables, lane_member, outcomes, timing, progress, n_total) -> None:
-    plan, scenario = group.plan, group.plan.scenario
+def _run_lanes(group: MemberGroup, built: GroupLanes, timing, progress, n_total) -> None:
+    scenario, lanes, nominal = group.plan.scenario, built.lanes, built.nominal
     batch = BatchSimulation(
         lanes, period_s=scenario.control_period_s, substeps=scenario.substeps, record_every=scenario.record_every
     )
     acc = KpiAccumulator([m.params for m in lanes], scenario.window_start_s())
     banks = [sim.bank for sim in batch.members]
-    table_of_lane = np.array([t for _, _, t in lane_member])
     options = scenario_options(scenario)
-    nominal = plan.mill(plan.schedule)
-
-    sampler = DisturbanceBatch(tables)
+    sampler = built.disturbances()
 
     def disturbances(k0: int, k1: int) -> np.ndarray:
         start = time.perf_counter()
-        dist = np.take(sampler.block(k0, k1), table_of_lane, axis=2)  # a member's lanes share its disturbances
+        dist = sampler.block(k0, k1)
         timing["disturbances"] += time.perf_counter() - start
         return dist
 
@@ -168,8 +172,8 @@ def _run_lanes(group, lanes, tables, lane_member, outcomes, timing, progress, n_
         BLOCK_PERIODS,
     )
     timing["engine"] += time.perf_counter() - start - timing["disturbances"] - timing["reduction"]
-    for b, (sim, (member, name, _)) in enumerate(zip(batch.members, lane_member)):
-        outcomes[member, name] = _outcome(sim, acc, b, member, name)
+    for b, (sim, (member, name, _)) in enumerate(zip(batch.members, built.lane_member)):
+        built.outcomes[member, name] = _outcome(sim, acc, b, member, name)
 
 
 def _outcome(sim, acc: KpiAccumulator, b: int, member: int, name: str) -> MemberOutcome:
