@@ -22,11 +22,15 @@ import signal
 import sys
 import time
 from collections.abc import Callable
+from contextlib import contextmanager
 
 _log = logging.getLogger(__name__)
 
 SPAWN = multiprocessing.get_context("spawn")
 PR_SET_PDEATHSIG = 1  # linux/prctl.h
+# A pool's processes are its parallelism. OpenBLAS starts a thread per core in each of them, which on a full
+# pool only spin against the other processes (the regression's KPI products took ten times longer on 2 cores).
+POOL_ENVIRONMENT = {"OPENBLAS_NUM_THREADS": "1"}
 _SPAWNER = cf.ThreadPoolExecutor(1, thread_name_prefix="millsim-spawner")  # its thread never retires
 
 
@@ -70,9 +74,23 @@ def _new_pool(workers: int, initializer, initargs) -> cf.ProcessPoolExecutor:
         workers, mp_context=SPAWN, initializer=_child_init, initargs=(os.getpid(), initializer, initargs)
     )
     # a submit starts one process while none is idle: these start them all, from this thread
-    for _ in range(workers):
-        pool.submit(_started, 0)
+    with _inherited_environment(POOL_ENVIRONMENT):
+        for _ in range(workers):
+            pool.submit(_started, 0)
     return pool
+
+
+@contextmanager
+def _inherited_environment(values: dict[str, str]):
+    """``values`` in this process's environment while children are spawned (a spawned interpreter inherits it, and
+    BLAS reads it before any initializer could run), then as before; a variable already set keeps its value."""
+    added = {k: v for k, v in values.items() if k not in os.environ}
+    os.environ.update(added)
+    try:
+        yield
+    finally:
+        for k in added:
+            os.environ.pop(k, None)
 
 
 def pool_processes(pool: cf.ProcessPoolExecutor) -> list:
