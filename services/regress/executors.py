@@ -9,7 +9,7 @@ import os
 from concurrent.futures import FIRST_COMPLETED, Future, wait
 
 from millsim.errors import MillsimError
-from services.procs import spawn_pool
+from services.procs import exit_without_teardown, spawn_pool
 
 DASK_CONNECT_TIMEOUT_S = 10
 
@@ -21,7 +21,7 @@ class LocalPool:
         if workers is not None and workers < 1:
             raise MillsimError(f"workers: {workers} must be at least 1")
         self.workers = workers or os.cpu_count() or 1
-        self._pool = spawn_pool(self.workers)
+        self._pool = spawn_pool(self.workers, initializer=exit_without_teardown)
 
     def describe(self) -> str:
         return f"local process pool, {self.workers} worker{'s' if self.workers != 1 else ''}"
