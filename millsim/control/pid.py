@@ -12,7 +12,6 @@ same model return identical gains. The README (section "PID baselines") gives th
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.optimize
 
 from millsim.control.lti import input_sensitivity_peak, sampled_free_response
 from millsim.control.pid_schemes import (
@@ -326,6 +325,8 @@ def _search(prob, scheme, x0, fixed, horizon_s, dt_s):
     with a slow tension integral and over five times the ITAE), the later ones polish. On eq (21) the
     ``"pid"`` result is within 0.03 % of the ITAE a long differential-evolution run reaches.
     """
+    import scipy.optimize  # 0.2 s to import: a run whose tunings are all in the design cache never pays it
+
     spec = prob.scheme
 
     def cost(x):
