@@ -42,12 +42,14 @@ def regress(args: argparse.Namespace, executor=None) -> int:
     console = Console(stderr=True)
     timing = {}
     t0 = time.perf_counter()
-    entries = load_suite(args.dirs)
-    if not entries:
-        raise MillsimError(f"dirs: no scenario files in {', '.join(map(str, args.dirs))}")
-    cases = [c for e in entries for c in cases_of(e, ismc_rho)]
-    timing["load"] = time.perf_counter() - t0
+    # the pool's processes start first: they import for most of a second, while this one loads the suite
     with nullcontext(executor) if executor else open_executor(args.dask, args.workers) as runner:
+        t_load = time.perf_counter()
+        entries = load_suite(args.dirs)
+        if not entries:
+            raise MillsimError(f"dirs: no scenario files in {', '.join(map(str, args.dirs))}")
+        cases = [c for e in entries for c in cases_of(e, ismc_rho)]
+        timing["load"] = time.perf_counter() - t_load
         console.print(f"millsim regress: {len(entries)} scenarios, {len(cases)} runs on {runner.describe()}")
         with _ProgressBars(console) as bar:
             batch = run_batch(cases, runner, bar)
