@@ -99,6 +99,7 @@ def _polyline(x: np.ndarray, y: np.ndarray, colour: str, width: float, dash: str
     keep = np.isfinite(x) & np.isfinite(y)
     x, y = x[keep], y[keep]
     stride = max(1, -(-x.size // POINTS))
-    points = " ".join(f"{a:.1f},{b:.1f}" for a, b in zip(x[::stride], y[::stride]))
+    # Python floats (the same values) format several times faster than numpy scalars
+    points = " ".join(f"{a:.1f},{b:.1f}" for a, b in zip(x[::stride].tolist(), y[::stride].tolist()))
     dashed = f' stroke-dasharray="{dash}"' if dash else ""
     return f'<polyline points="{points}" fill="none" stroke="{colour}" stroke-width="{width}"{dashed}/>'
