@@ -60,9 +60,10 @@ def run_case(case) -> CaseResult:
             case.options,
             coil_schedules=case.coil_schedules,
         )
+        flow_stress_pa = _flow_stress_limits_pa(case)
     except Exception as exc:  # noqa: BLE001 - one crashing scenario must not stop the batch: its reason goes in the report
         return _crashed(case, exc, time.perf_counter() - t0)
-    return judged(case, r, time.perf_counter() - t0)
+    return judged(case, r, time.perf_counter() - t0, flow_stress_pa)
 
 
 def run_cases(cases: list) -> list[CaseResult]:
@@ -73,9 +74,14 @@ def run_cases(cases: list) -> list[CaseResult]:
     t0 = time.perf_counter()
     results: dict[int, CaseResult] = {}
     runnable = []
+    try:  # the batch's one mill: its cases share the schedule and the looper
+        mill = build_mill(cases[0].scenario, cases[0].schedule)
+        flow_stress_pa = strip_break_tension_pa(mill)
+    except Exception as exc:  # noqa: BLE001 - as run_case: every case fails with the reason
+        return [_crashed(c, exc, 0.0) for c in cases]
     for i, case in enumerate(cases):
         try:
-            check_events(case.scenario, build_mill(case.scenario, case.schedule))
+            check_events(case.scenario, mill)
             runnable.append(i)
         except Exception as exc:  # noqa: BLE001 - as run_case: the reason goes in the report
             results[i] = _crashed(case, exc, 0.0)
@@ -88,15 +94,16 @@ def run_cases(cases: list) -> list[CaseResult]:
         return [results.get(i) or _crashed(c, exc, 0.0) for i, c in enumerate(cases)]
     share = (time.perf_counter() - t0) / max(1, len(requests))  # the batch's wall time, shared by its cases
     for i, r in zip(runnable, together):
-        results[i] = judged(cases[i], r, share)
+        results[i] = judged(cases[i], r, share, flow_stress_pa)
     return [results[i] for i in range(len(cases))]
 
 
-def judged(case, r: SimResult, wall_s: float) -> CaseResult:
-    """A finished run's verdict: its health, the KPIs of a healthy one, and traces where the report draws them."""
+def judged(case, r: SimResult, wall_s: float, flow_stress_pa: np.ndarray) -> CaseResult:
+    """A finished run's verdict: its health (a strip breaks at ``flow_stress_pa``, per looper), the KPIs of a healthy
+    one, and traces where the report draws them."""
     status, reason, kpis, traces = "crashed", "", None, None
     try:
-        status, reason = run_health(r, _flow_stress_limits_pa(case))
+        status, reason = run_health(r, flow_stress_pa)
         if status == "ok":
             kpis = run_kpis(r, case.scenario.window_start_s())
             status, reason = kpi_health(kpis)
