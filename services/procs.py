@@ -13,6 +13,7 @@ thread that a thread pool retires after ten idle seconds.
 
 from __future__ import annotations
 
+import atexit
 import concurrent.futures as cf
 import ctypes
 import logging
@@ -22,11 +23,15 @@ import signal
 import sys
 import time
 from collections.abc import Callable
+from contextlib import contextmanager
 
 _log = logging.getLogger(__name__)
 
 SPAWN = multiprocessing.get_context("spawn")
 PR_SET_PDEATHSIG = 1  # linux/prctl.h
+# A pool's processes are its parallelism. OpenBLAS starts a thread per core in each of them, which on a full
+# pool only spin against the other processes (the regression's KPI products took ten times longer on 2 cores).
+POOL_ENVIRONMENT = {"OPENBLAS_NUM_THREADS": "1"}
 _SPAWNER = cf.ThreadPoolExecutor(1, thread_name_prefix="millsim-spawner")  # its thread never retires
 
 
@@ -44,6 +49,19 @@ def die_with_parent(parent_pid: int) -> None:
             _log.warning("prctl(PR_SET_PDEATHSIG) failed: errno %d", ctypes.get_errno())
     if os.getppid() != parent_pid:  # the parent died before the request above took effect
         os._exit(1)
+
+
+def exit_without_teardown() -> None:
+    """Make this (child) process skip the interpreter's teardown when it exits: a pool's worker has nothing to
+    clean up after its last task, and freeing the numerical stack's modules and objects one by one took
+    0.3 s of the regression's wall after its last run. The exit code is 0 either way."""
+    atexit.register(_exit_now)  # registered last, so it runs first
+
+
+def _exit_now() -> None:
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(0)
 
 
 def _child_init(parent_pid: int, initializer: Callable[..., None] | None, initargs: tuple) -> None:
@@ -70,9 +88,23 @@ def _new_pool(workers: int, initializer, initargs) -> cf.ProcessPoolExecutor:
         workers, mp_context=SPAWN, initializer=_child_init, initargs=(os.getpid(), initializer, initargs)
     )
     # a submit starts one process while none is idle: these start them all, from this thread
-    for _ in range(workers):
-        pool.submit(_started, 0)
+    with _inherited_environment(POOL_ENVIRONMENT):
+        for _ in range(workers):
+            pool.submit(_started, 0)
     return pool
+
+
+@contextmanager
+def _inherited_environment(values: dict[str, str]):
+    """``values`` in this process's environment while children are spawned (a spawned interpreter inherits it, and
+    BLAS reads it before any initializer could run), then as before; a variable already set keeps its value."""
+    added = {k: v for k, v in values.items() if k not in os.environ}
+    os.environ.update(added)
+    try:
+        yield
+    finally:
+        for k in added:
+            os.environ.pop(k, None)
 
 
 def pool_processes(pool: cf.ProcessPoolExecutor) -> list:
