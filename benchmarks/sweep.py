@@ -6,7 +6,9 @@
   CSV and HTML into a temporary folder), its member-seconds simulated per wall second against the batch
   engine's on the same lanes (the same plants, designs, noise, groups and blocks: ``advance_lanes`` through
   pre-sampled blocks, the records given back, nothing reduced). Bar: at least 0.7; the same on the design
-  cache the first sweep left (``..._designs_cached``: a second sweep of the same nominal designs).
+  cache the first sweep left (``..._designs_cached``: a second sweep of the same nominal designs); and both
+  up to the KPIs, before the report is drawn (``throughput_before_report...``: the issue counts design,
+  disturbance sampling and reduction against the engine, not the figures).
   The numba kernel is compiled (or loaded from its cache) before any clock starts;
 * ``peak_rss_ratio``: the peak RSS (VmHWM) of the same sweep with ``--memory-members`` (default 100 and
   ``--members``), each alone in a fresh process, the larger over the smaller. Bar: at most 1.2;
@@ -75,6 +77,7 @@ def timed_sweep(members: int, cache: Path, report: Path) -> dict:
         "report_s": round(wall - (before_report - start), 3),
         **{k: v for k, v in run.timing().items() if k != "wall_s"},
         "member_seconds_per_wall_second": round(run.member_seconds / wall, 1),
+        "member_seconds_per_wall_second_before_report": round(run.member_seconds / (before_report - start), 1),
     }
 
 
@@ -124,9 +127,9 @@ def bar_part(members: int, repeats: int, tmp: Path) -> dict:
             runs[kind].append(timed_sweep(members, tmp / f"sweep-cache-{i}", tmp / f"sweep-report-{i}-{kind}"))
         runs["peer"].append(timed_engine_peer(members, warm))
     best = {k: max(v, key=lambda r: r["member_seconds_per_wall_second"]) for k, v in runs.items()}
-    ratio = lambda kind: round(
-        best[kind]["member_seconds_per_wall_second"] / best["peer"]["member_seconds_per_wall_second"], 3
-    )
+    peer = best["peer"]["member_seconds_per_wall_second"]
+    ratio = lambda kind, key="member_seconds_per_wall_second": round(best[kind][key] / peer, 3)
+    before_report = "member_seconds_per_wall_second_before_report"
     return {
         "members": members,
         "controllers": CONTROLLERS,
@@ -135,6 +138,9 @@ def bar_part(members: int, repeats: int, tmp: Path) -> dict:
         "batch_engine": best["peer"],
         "throughput_vs_batch_engine": ratio("cold"),
         "throughput_vs_batch_engine_designs_cached": ratio("cached"),
+        # the sweep up to its KPIs (plan, designs, sampling, engine, reduction), the report drawn after it
+        "throughput_before_report": ratio("cold", before_report),
+        "throughput_before_report_designs_cached": ratio("cached", before_report),
         "repeats": repeats,
     }
 

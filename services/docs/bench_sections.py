@@ -238,6 +238,11 @@ def sweep_bench_section(root: Path) -> Section:
                 f"**{f['throughput_vs_batch_engine']:g}**, {f['throughput_vs_batch_engine_designs_cached']:g}",
             ],
             [
+                "the same two up to the KPIs, before the report is drawn (design, sampling and reduction against "
+                "the engine, as the issue counts them)",
+                f"{bar['throughput_before_report']:g}, {bar['throughput_before_report_designs_cached']:g}",
+            ],
+            [
                 f"peak RSS of {small['members']} / {large['members']} members, each in a fresh process "
                 "(`peak_rss_ratio`, bar: at most 1.2)",
                 f"{small['peak_rss_mb']:g} / {large['peak_rss_mb']:g} MB: **{f['peak_rss_ratio']:g}** "
