@@ -23,6 +23,8 @@ import sys
 import time
 from collections.abc import Callable
 
+from services.allocator import tune_malloc
+
 _log = logging.getLogger(__name__)
 
 SPAWN = multiprocessing.get_context("spawn")
@@ -47,6 +49,7 @@ def die_with_parent(parent_pid: int) -> None:
 
 
 def _child_init(parent_pid: int, initializer: Callable[..., None] | None, initargs: tuple) -> None:
+    tune_malloc()  # a run worker lives as long as the server, through as much churn
     die_with_parent(parent_pid)
     ignore_interrupts()
     if initializer is not None:

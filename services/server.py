@@ -20,6 +20,7 @@ import sys
 
 import uvicorn
 
+from services.allocator import tune_malloc
 from services.api.app import create_app
 from services.runtime import Runtime
 from services.settings import SettingsError, settings_from_args
@@ -69,6 +70,7 @@ def _is_loopback(host: str) -> bool:
 
 def serve(args) -> None:
     """Run ``millsim serve`` until interrupted: the runtime, then uvicorn on the pre-bound socket."""
+    tune_malloc()  # before any thread has an arena of its own
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     settings = settings_from_args(args)
     if not _is_loopback(settings.host) and settings.token() is None:
