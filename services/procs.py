@@ -25,6 +25,8 @@ import time
 from collections.abc import Callable
 from contextlib import contextmanager
 
+from services.allocator import tune_malloc
+
 _log = logging.getLogger(__name__)
 
 SPAWN = multiprocessing.get_context("spawn")
@@ -65,6 +67,7 @@ def _exit_now() -> None:
 
 
 def _child_init(parent_pid: int, initializer: Callable[..., None] | None, initargs: tuple) -> None:
+    tune_malloc()  # a run worker lives as long as the server, through as much churn
     die_with_parent(parent_pid)
     ignore_interrupts()
     if initializer is not None:
