@@ -84,7 +84,7 @@ class BatchSimulation:
                 record_every=record_every,
                 control_delay_periods=m.control_delay_periods,
                 setup_params=m.setup_params,
-                trims=(trims.of(m.params, m.trim), trims.of(m.setup_params)),
+                trims=(trims.of(m.params, m.trim), None if m.setup_params is None else trims.of(m.setup_params)),
                 home=(self.arrays, b),
             )
             for b, m in enumerate(members)
@@ -188,9 +188,7 @@ class _Trims:
     def __init__(self):
         self._known: dict[int, tuple[MillParams, OperatingPoint]] = {}
 
-    def of(self, p: MillParams | None, known: OperatingPoint | None = None) -> OperatingPoint | None:
-        if p is None:
-            return None
+    def of(self, p: MillParams, known: OperatingPoint | None = None) -> OperatingPoint:
         if id(p) not in self._known:
             self._known[id(p)] = (p, known or trim_mill(p))  # p kept, so its id is not reused while we live
         return self._known[id(p)][1]

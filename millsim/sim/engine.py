@@ -198,7 +198,7 @@ class Simulation:
         self.k = 0
         self.status = kernel.OK
         self.engine_s = 0.0  # wall time in kernel.advance (alone; a batch keeps its own)
-        self.batch = None  # the BatchSimulation that advances this run, if it is a member of one
+        self.batch: object | None = None  # the BatchSimulation that advances this run, if it is a member of one
         # where the run's state lives: member b of a batch's arrays (home), or arrays of its own
         self._bind(*(home or (EngineArrays(1, p.n_stands), 0)))
         self._views[0][:] = self.op.x

@@ -30,7 +30,9 @@ print(libc.mallinfo2().hblks - before)
 
 
 def _mapped_after_a_large_free(mode: str) -> int:
-    out = subprocess.run([sys.executable, "-c", PROBE.format(root=str(ROOT)), mode], capture_output=True, text=True)
+    out = subprocess.run(
+        [sys.executable, "-c", PROBE.format(root=str(ROOT)), mode], capture_output=True, text=True, check=False
+    )
     assert out.returncode == 0, out.stderr
     return int(out.stdout)
 
