@@ -208,6 +208,7 @@ class Soak:
                 "status": state["status"],
                 "coil": state["coil"],
                 "faults": state["faults"],
+                "last_error": state["last_error"],  # why the plant last faulted, if it did
                 "lag_ms": state["lag_ms"],
                 "samples_dropped": state["telemetry"]["samples_dropped"] + state["telemetry"]["dropped"],
                 "drop_fraction": state["telemetry"]["drop_fraction"],

@@ -190,7 +190,8 @@ class _Trims:
 
     def of(self, p: MillParams, known: OperatingPoint | None = None) -> OperatingPoint:
         if id(p) not in self._known:
-            self._known[id(p)] = (p, known or trim_mill(p))  # p kept, so its id is not reused while we live
+            # p kept, so its id is not reused while this lives
+            self._known[id(p)] = (p, trim_mill(p) if known is None else known)
         return self._known[id(p)][1]
 
 
