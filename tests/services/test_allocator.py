@@ -1,5 +1,6 @@
 """The server's malloc keeps large blocks out of its arenas' heaps after a large free (services.allocator)."""
 
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -30,8 +31,11 @@ print(libc.mallinfo2().hblks - before)
 
 
 def _mapped_after_a_large_free(mode: str) -> int:
+    # glibc's own defaults: any of its malloc variables turns the dynamic threshold off (Dask's nanny, run by an
+    # earlier test, leaves MALLOC_TRIM_THRESHOLD_ in this process's environment)
+    env = {k: v for k, v in os.environ.items() if not k.startswith("MALLOC_") and k != "GLIBC_TUNABLES"}
     out = subprocess.run(
-        [sys.executable, "-c", PROBE.format(root=str(ROOT)), mode], capture_output=True, text=True, check=False
+        [sys.executable, "-c", PROBE.format(root=str(ROOT)), mode], capture_output=True, text=True, check=False, env=env
     )
     assert out.returncode == 0, out.stderr
     return int(out.stdout)
