@@ -182,7 +182,7 @@ class Simulation:
         control_delay_periods: int = 0,
         setup_params: MillParams | None = None,
         trims: tuple[OperatingPoint, OperatingPoint | None] | None = None,
-        home: tuple["EngineArrays", int] | None = None,
+        home: tuple[EngineArrays, int] | None = None,
     ):
         if len(controllers) != p.n_loopers:
             raise ScenarioError(f"controllers: {len(controllers)} given for {p.n_loopers} loopers")
