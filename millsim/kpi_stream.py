@@ -84,14 +84,13 @@ LANES = ROW  # a chunk has at most ROW members (millsim.sim.rows.chunk_width)
 
 
 @nb.njit(cache=True, error_model="numpy")
-def _fold(acc, stands, health, b0, lanes, rec, m, n, t, dt, inside, consts, stand_ff, dist, rows, w_cols):
+def _fold(acc, stands, health, b0, lanes, rec, m, n, t, dt, inside, consts, stand_ff):
     """Fold the records ``rec`` (n_rec, record_size * width) of one chunk, members ``b0 .. b0 + lanes - 1``, into
     the running figures ``acc``, ``stands`` and ``health`` (slot, looper or stand, member).
 
     ``dt[i]`` weighs record i in the window's integrals (0 for the window's first), ``inside[i]`` says whether
     it is in the window; ``consts[slot, j, b]`` (``C_*``) and ``stand_ff[s, b]`` are member b's values during
-    the block; ``rows[i]`` is the row of ``dist`` (n_periods, n_disturbances, members) of record i and ``w_cols``
-    its w_omega and w_xi columns. A record holds, for every member of the chunk side by
+    the block. A record holds, for every member of the chunk side by
     side, x, then u, then u0, u1 and s by component and looper (``kernel._record``).
 
     The running figures of the chunk are worked on in rows of ``LANES`` entries (slot by slot), a stride the
@@ -104,7 +103,7 @@ def _fold(acc, stands, health, b0, lanes, rec, m, n, t, dt, inside, consts, stan
     w = Z_WEIGHTS
     for i in range(rec.shape[0]):
         r = rec[i]
-        ti, dti, row = t[i], dt[i], rows[i]
+        ti, dti = t[i], dt[i]
         for j in range(m):
             a, c = j * LOOPER_SLOTS * LANES, j * C_SLOTS * LANES
             for lane in range(lanes):
@@ -141,9 +140,6 @@ def _fold(acc, stands, health, b0, lanes, rec, m, n, t, dt, inside, consts, stan
                 z_sq += w[4] * d_sigma * d_sigma + w[5] * torque * torque + w[6] * speed * speed
                 z_sq += w[7] * ut * ut + w[8] * uv * uv
                 work[_at(a, Z_SQ, lane)] += z_sq * dti
-                b = unsigned(b0 + lane)
-                w_omega, w_xi = dist[row, w_cols[0] + j, b] * PER_KNM, dist[row, w_cols[1] + j, b] * PER_CM_S
-                work[_at(a, W_SQ, lane)] += (w_omega * w_omega + w_xi * w_xi) * dti
                 # settling: both deviations inside a band of 2 % of the references in force at this sample; a
                 # sample after one outside may start the settled tail
                 outside = abs(d_theta) > cw[_at(c, C_BAND_THETA, lane)] or abs(d_sigma) > cw[_at(c, C_BAND_SIGMA, lane)]
@@ -161,6 +157,26 @@ def _fold(acc, stands, health, b0, lanes, rec, m, n, t, dt, inside, consts, stan
     _unrows(work, acc, b0, lanes)
     _unrows(hold, health.reshape(HEALTH_SLOTS, 1, -1), b0, lanes)
     _unrows(sw, stands, b0, lanes)
+
+
+@nb.njit(cache=True, error_model="numpy")
+def _fold_w_sq(w_sq, dist, rows, w_cols, columns, dt, inside):
+    """Add ``int |w|^2 dt`` over the window's records to ``w_sq`` (looper, member): member b's disturbances are
+    column ``columns[b]`` of ``dist`` (n_periods, n_disturbances, sources), record i's row ``rows[i]``. Apart
+    from ``_fold``, whose members' loop then reads nothing but the records and stays in vector instructions
+    (a gather from ``dist`` kept it scalar); the terms and their order are the same."""
+    for b in range(columns.size):
+        col = columns[b]
+        for j in range(w_sq.shape[0]):
+            total = w_sq[j, b]
+            for i in range(rows.size):
+                if inside[i]:
+                    w_omega, w_xi = (
+                        dist[rows[i], w_cols[0] + j, col] * PER_KNM,
+                        dist[rows[i], w_cols[1] + j, col] * PER_CM_S,
+                    )
+                    total += (w_omega * w_omega + w_xi * w_xi) * dt[i]
+            w_sq[j, b] = total
 
 
 @nb.njit(inline="always")
@@ -218,7 +234,6 @@ class KpiAccumulator:
         self.loopers[SETTLED_AT] = np.nan
         self.stands = np.zeros((STAND_SLOTS, first.n_stands, len(params)))
         self.health = np.full((HEALTH_SLOTS, len(params)), np.nan)
-        self._w_cols = np.array([self.layout.w_omega.start, self.layout.w_xi.start])
         self._consts: np.ndarray | None = None  # the members' references during the blocks (references_changed)
         self._stand_ff = np.empty(0)
         self.samples = 0  # in the window so far (the same for every member still running)
@@ -241,12 +256,26 @@ class KpiAccumulator:
         previous = np.concatenate(([self.t_last], t[:-1]))
         previous_inside = np.concatenate(([not math.isnan(self.t_last)], inside[:-1]))
         dt = np.where(previous_inside, t - previous, 0.0)
-        rows = lanes.k - k0
+        w_cols = (self.layout.w_omega.start, self.layout.w_xi.start)
+        _fold_w_sq(self.loopers[W_SQ], dist, lanes.k - k0, w_cols, lanes.columns, dt, inside)
         for c in range(lanes.records.shape[0]):
             b0 = c * lanes.width
             count = min(lanes.width, len(self.params) - b0)
-            args = (b0, count, lanes.records[c], m, n, t, dt, inside, consts, stand_ff, dist, rows, self._w_cols)
-            _fold(self.loopers, self.stands, self.health, *args)
+            _fold(
+                self.loopers,
+                self.stands,
+                self.health,
+                b0,
+                count,
+                lanes.records[c],
+                m,
+                n,
+                t,
+                dt,
+                inside,
+                consts,
+                stand_ff,
+            )
         if inside.any():
             self.samples += int(inside.sum())
             self.t_first = self.t_first if not math.isnan(self.t_first) else float(t[inside][0])

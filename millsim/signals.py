@@ -7,7 +7,7 @@ order or process asks for it. ``DisturbanceBatch`` gives the blocks of many tabl
 members of a sweep) side by side, the same values at a fraction of the cost.
 """
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -63,17 +63,28 @@ class _HeldNoise:
 
 
 class DisturbanceTable:
-    """All disturbances of a scenario for one mill, ready to be sampled block by block."""
+    """All disturbances of a scenario for one mill, ready to be sampled block by block.
 
-    def __init__(self, scenario: Scenario, p: MillParams, op: OperatingPoint, seed: int):
+    ``like``: a table of the same scenario on a mill of the same layout (another member of a sweep), whose
+    signals that depend on neither the mill nor the seed (constant, sine, ramp) this one shares instead of
+    compiling them again.
+    """
+
+    def __init__(
+        self, scenario: Scenario, p: MillParams, op: OperatingPoint, seed: int, like: "DisturbanceTable | None" = None
+    ):
         self.layout = layout_of(p)
         self.scenario = scenario
         self.period_s = scenario.control_period_s
-        self.channels = [
-            ch
+        if like is not None and not (_same(like.scenario, scenario) and like.layout == self.layout):
+            raise ScenarioError("like: not a table of this scenario on a mill of this layout")
+        self.compiled: list[list[_Channel]] = [
+            like.compiled[i]
+            if like is not None and dist.signal.kind in SAME_ON_EVERY_TARGET
+            else _compile(i, dist, scenario, p, op, self.layout, seed)
             for i, dist in enumerate(scenario.disturbances)
-            for ch in _compile(i, dist, scenario, p, op, self.layout, seed)
-        ]
+        ]  # each disturbance's channels
+        self.channels = [ch for channels in self.compiled for ch in channels]
 
     def block(self, k0: int, k1: int) -> np.ndarray:
         t = np.arange(k0, k1) * self.period_s
@@ -91,30 +102,25 @@ class DisturbanceBatch:
     The tables differ in their seeds and mills; a signal that depends on neither (constant, sine, ramp) is
     computed once for all of them, and the noise of every table is taken from their stacked sequences in one
     step. Each entry adds its channels in the order its own table does, so the sums are the same to the bit.
-
-    ``lanes[i]`` is the table that entry ``i`` of a block draws from (default: one entry per table): a sweep's
-    lanes are its members under each controller, and lanes of one member share its table, so a block is laid
-    out for the engine as it is made, not gathered afterwards.
     """
 
-    def __init__(self, tables: list[DisturbanceTable], lanes: Sequence[int] | None = None):
+    def __init__(self, tables: list[DisturbanceTable]):
         first = tables[0]
         for i, table in enumerate(tables):
-            same = table.scenario == first.scenario and table.layout == first.layout
+            same = _same(table.scenario, first.scenario) and table.layout == first.layout
             if not same or len(table.channels) != len(first.channels):
                 raise ScenarioError(f"tables.{i}: not a table of the first one's scenario on the same mill layout")
         self.tables, self.layout, self.period_s = tables, first.layout, first.period_s
-        self.lanes = np.arange(len(tables)) if lanes is None else np.asarray(lanes, dtype=int)
         self._noise = {
-            c: np.stack([_held(t.channels[c]) for t in tables])[self.lanes]
+            c: np.stack([_held(t.channels[c]) for t in tables])
             for c, ch in enumerate(first.channels)
             if isinstance(ch.signal, _HeldNoise)
         }
 
     def block(self, k0: int, k1: int) -> np.ndarray:
-        """The disturbances of periods ``k0 <= k < k1`` of every lane, (k1 - k0, n_disturbances, n_lanes)."""
+        """The disturbances of periods ``k0 <= k < k1`` of every table, (k1 - k0, n_disturbances, n_tables)."""
         t = np.arange(k0, k1) * self.period_s
-        out = np.zeros((k1 - k0, self.layout.n_disturbances, self.lanes.size))
+        out = np.zeros((k1 - k0, self.layout.n_disturbances, len(self.tables)))
         for c, ch in enumerate(self.tables[0].channels):
             first = ch.active(t)
             if first == t.size:
@@ -125,10 +131,14 @@ class DisturbanceBatch:
             elif isinstance(ch.signal, _HeldNoise):
                 values = ch.scale * self._noise[c][:, ch.signal.indices(tau)].T
             else:
-                values = np.column_stack([table.channels[c].values(tau) for table in self.tables])[:, self.lanes]
+                values = np.column_stack([table.channels[c].values(tau) for table in self.tables])
             for column in ch.columns:
                 out[first:, column, :] += values
         return out
+
+
+def _same(a: Scenario, b: Scenario) -> bool:
+    return a is b or a == b  # a sweep's tables share one scenario object: comparing its fields costs more
 
 
 def _held(ch: _Channel) -> np.ndarray:

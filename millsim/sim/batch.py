@@ -59,6 +59,10 @@ class BatchSimulation:
     A member stops, with its own ``status``, when its strip goes slack or its state diverges; the
     others go on. ``members[b]`` is member b's ``Simulation`` (its ``k``, ``status``, state and
     events); ``advance`` returns one ``Block`` per member, decimated by ``record_every``.
+
+    ``tables`` are the members' distinct disturbance sources, one column each of a block's disturbances:
+    members given the same source object (a sweep's member under each of its controllers) read the same
+    column, member b column ``columns[b]``, so a block is sampled and read once per source, not per member.
     """
 
     def __init__(
@@ -91,7 +95,7 @@ class BatchSimulation:
         ]
         for sim in self.members:
             sim.batch = self
-        self.tables = [m.disturbances for m in members]
+        self.tables, self.columns = _distinct_sources([m.disturbances for m in members])
         self.layout = self.members[0].layout
         self.period_s, self.substeps, self.record_every = period_s, substeps, record_every
         self.k = 0
@@ -113,17 +117,19 @@ class BatchSimulation:
         self.finished[b] = True
 
     def advance(self, n_periods: int) -> list[Block]:
-        """Advance every running member ``n_periods`` control periods, its disturbances from its table."""
+        """Advance every running member ``n_periods`` control periods, its disturbances from its source."""
         lay = self.layout
-        dist = np.zeros((n_periods, lay.n_disturbances, self.n_members))
-        for b, (sim, table) in enumerate(zip(self.members, self.tables)):
-            if sim.status == kernel.OK and not self.finished[b]:
-                block = table.block(self.k, self.k + n_periods)
-                if block.shape != dist.shape[:2]:
-                    raise ScenarioError(
-                        f"members.{b}.disturbances: a block of shape {block.shape}, expected {dist.shape[:2]}"
-                    )
-                dist[:, :, b] = block
+        dist = np.zeros((n_periods, lay.n_disturbances, len(self.tables)))
+        wanted = np.zeros(len(self.tables), dtype=bool)
+        wanted[self.columns[self.running]] = True
+        for c in np.flatnonzero(wanted):
+            block = self.tables[c].block(self.k, self.k + n_periods)
+            if block.shape != dist.shape[:2]:
+                b = int(np.flatnonzero(self.columns == c)[0])
+                raise ScenarioError(
+                    f"members.{b}.disturbances: a block of shape {block.shape}, expected {dist.shape[:2]}"
+                )
+            dist[:, :, c] = block
         return self.advance_with(dist)
 
     def release_records(self, if_unused: bool = False) -> None:
@@ -133,7 +139,8 @@ class BatchSimulation:
         self.arrays.release_records(if_unused)
 
     def advance_with(self, dist: np.ndarray) -> list[Block]:
-        """Advance every running member through ``dist`` (n_periods, n_disturbances, n_members), SI.
+        """Advance every running member through ``dist`` (n_periods, n_disturbances, len(tables)), SI: member b's
+        disturbances are column ``columns[b]``, its source's.
 
         The blocks' state and controller records are views of one buffer shared by the members (fresh memory
         unless the last one was given back, ``release_records``); their references (``theta_ref`` ...) are
@@ -149,9 +156,10 @@ class BatchSimulation:
         """``advance_with``, its records given chunk by chunk with the member lane first instead of a Block per
         member: what a consumer that reduces many members at once reads (``millsim.kpi_stream``)."""
         n_periods = dist.shape[0]
-        if dist.shape[1:] != (self.layout.n_disturbances, self.n_members):
+        if dist.shape[1:] != (self.layout.n_disturbances, len(self.tables)):
             raise ScenarioError(
-                f"dist: shape {dist.shape} is not (n_periods, {self.layout.n_disturbances}, {self.n_members})"
+                f"dist: shape {dist.shape} is not (n_periods, {self.layout.n_disturbances}, {len(self.tables)}): "
+                "a column per disturbance source"
             )
         rec = self.arrays.records(self.k, n_periods, self.record_every)
         # a finished member enters the kernel as stopped, so it does not move
@@ -162,6 +170,7 @@ class BatchSimulation:
         kernel.advance(
             *self.arrays.kernel_arrays(),
             np.ascontiguousarray(dist, dtype=float),
+            self.columns,
             self.period_s,
             self.substeps,
             self.k,
@@ -179,7 +188,14 @@ class BatchSimulation:
             sim.k += int(periods)
             sim.status = sim.status if finished else int(code)
         self.k += n_periods
-        return LaneBlock(self.arrays.width, ks, counts, chunks, rec)
+        return LaneBlock(self.arrays.width, ks, counts, chunks, rec, self.columns)
+
+
+def _distinct_sources(sources: list) -> tuple[list, np.ndarray]:
+    """The distinct disturbance sources (the same object is one source), and each member's index among them."""
+    index: dict[int, int] = {}
+    columns = np.array([index.setdefault(id(s), len(index)) for s in sources], dtype=np.int64)
+    return list({id(s): s for s in sources}.values()), columns
 
 
 class _Trims:
@@ -211,6 +227,7 @@ class LaneBlock:
     counts: np.ndarray
     chunks: list[tuple[np.ndarray, ...]]
     records: np.ndarray
+    columns: np.ndarray  # member b ran through column columns[b] of the advance's disturbances
 
     def member_views(self, b: int) -> tuple[np.ndarray, ...]:
         """The chunk views that hold member ``b``, cut to the records it made (index them with ``b % width``)."""

@@ -23,6 +23,7 @@ from millsim.sim import kernel, slots
 from millsim.sim.tables import Bank, check_same_mill, pack_bank, pack_plant
 
 STATUS_NAMES = {kernel.OK: "ok", kernel.DIVERGED: "diverged", kernel.SLACK: "slack"}
+_ONE_COLUMN = np.zeros(1, dtype=np.int64)  # a run alone reads the one column of its disturbances
 
 
 @dataclass
@@ -257,6 +258,7 @@ class Simulation:
         kernel.advance(
             *self._arrays.kernel_arrays(),
             np.ascontiguousarray(dist, dtype=float).reshape(n, lay.n_disturbances, 1),
+            _ONE_COLUMN,
             self.period_s,
             self.substeps,
             self.k,

@@ -145,6 +145,7 @@ def _advance_chunk(
     pl,
     n,
     dist,
+    columns,
     k0,
     k1,
     b0,
@@ -165,7 +166,7 @@ def _advance_chunk(
     dt = period / substeps
     first = (-k_offset) % record_every
     for k in range(k0, k1):
-        gather_period(dist, k, b0, width, d)
+        gather_period(dist, columns, k, b0, width, d)
         control(xw, csc, bankc, period, width, mw, uw)
         if (k_offset + k) % record_every == 0:
             _record(xw, csc, uw, n, width, rec[(k - first) // record_every])
@@ -178,14 +179,14 @@ def _advance_chunk(
 
 
 @compiled()
-def advance(x, cs, bank, plant, n, dist, period, substeps, k_offset, record_every, rec, status, done):
+def advance(x, cs, bank, plant, n, dist, columns, period, substeps, k_offset, record_every, rec, status, done):
     """Run ``dist.shape[0]`` control periods of every member of a mill of ``n`` stands from state ``x`` (in
     place).
 
     Member ``b`` is member ``b % width`` of chunk ``b // width``: ``x`` (n_chunks, n_states, width) in the
     public layout, ``cs`` (n_chunks, CS_SIZE * ROW), ``bank`` (n_chunks, BANK_SLOTS * ROW) and ``plant``
     (n_chunks, PLANT_ROWS * ROW) in chunk rows (looper or stand j of member b at ``j * width + b``);
-    ``dist`` (n_periods, n_disturbances, N); ``rec`` (n_chunks,
+    ``dist`` (n_periods, n_disturbances, n_columns), member b's in column ``columns[b]``; ``rec`` (n_chunks,
     n_rec, record_size * width) the records (``_record``) of the periods whose global index
     ``k_offset + k`` is a multiple of ``record_every``.
 
@@ -223,7 +224,7 @@ def advance(x, cs, bank, plant, n, dist, period, substeps, k_offset, record_ever
         hold_x[c] = xw[c]
         for b in range(real):
             running[c] = running[c] or status[b0 + b] == OK
-    tile = max(8, (1 << 17) // (dist.shape[1] * n_members))
+    tile = max(8, (1 << 17) // (dist.shape[1] * dist.shape[2]))
     for k0 in range(0, dist.shape[0], tile):
         for c in range(n_chunks):
             if running[c]:
@@ -237,6 +238,7 @@ def advance(x, cs, bank, plant, n, dist, period, substeps, k_offset, record_ever
                     plant[c],
                     n,
                     dist,
+                    columns,
                     k0,
                     min(k0 + tile, dist.shape[0]),
                     c * width,

@@ -122,16 +122,17 @@ def gauge_terms(pl, n, d, width, terms):
 
 
 @compiled(inline=True)
-def gather_period(dist, k, b0, width, dc):
-    """Period ``k``'s disturbances of members ``b0 ...`` from ``dist`` (n_periods, n_dist, N) into ``dc``: the
-    public layout, ``width`` members side by side; spare members repeat the last one."""
-    real = min(width, dist.shape[2] - b0)
+def gather_period(dist, columns, k, b0, width, dc):
+    """Period ``k``'s disturbances of members ``b0 ...`` into ``dc``: the public layout, ``width`` members side
+    by side; spare members repeat the last one. Member b's are column ``columns[b]`` of ``dist`` (n_periods,
+    n_dist, n_columns): members that share a disturbance source share its column."""
+    real = min(width, columns.size - b0)
     for row in range(dist.shape[1]):
         source = dist[k, row]
         for b in range(real):
-            dc[unsigned(row * width + b)] = source[unsigned(b0 + b)]
+            dc[unsigned(row * width + b)] = source[columns[unsigned(b0 + b)]]
         for b in range(real, width):
-            dc[unsigned(row * width + b)] = source[unsigned(b0 + real - 1)]
+            dc[unsigned(row * width + b)] = source[columns[unsigned(b0 + real - 1)]]
 
 
 @compiled(inline=True)

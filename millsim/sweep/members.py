@@ -74,19 +74,20 @@ class GroupOutcome:
 
 @dataclass(frozen=True)
 class GroupLanes:
-    """A group made into the engine's lanes: one per member and controller (``lane_member``: member, controller
-    and the index of its member's disturbance table), the outcomes of members whose schedule failed, and the
+    """A group made into the engine's lanes: one per member and controller (``lane_member``: member and
+    controller), each member's disturbance table, the outcomes of members whose schedule failed, and the
     nominal mill (the set-up model's, and the one a controller event's design is made at)."""
 
     lanes: list[BatchMember]
     tables: list[DisturbanceTable]
-    lane_member: list[tuple[int, str, int]]
+    lane_member: list[tuple[int, str]]
     outcomes: dict[tuple[int, str], MemberOutcome]
     nominal: MillParams
 
     def disturbances(self) -> DisturbanceBatch:
-        """The lanes' disturbances, block by block: a member's lanes share its table."""
-        return DisturbanceBatch(self.tables, [t for _, _, t in self.lane_member])
+        """The members' disturbances, block by block, a column per table: a member's lanes are given the same
+        table, so ``BatchSimulation`` reads them from its one column."""
+        return DisturbanceBatch(self.tables)
 
 
 def group_lanes(group: MemberGroup) -> GroupLanes:
@@ -102,12 +103,13 @@ def group_lanes(group: MemberGroup) -> GroupLanes:
             for name in plan.controllers:
                 out.outcomes[member, name] = MemberOutcome(member, name, "schedule", str(exc), None)
             continue
-        out.tables.append(DisturbanceTable(scenario, p, op, plan.member_seed(member)))
+        like = out.tables[0] if out.tables else None  # its mill-independent signals, shared
+        out.tables.append(DisturbanceTable(scenario, p, op, plan.member_seed(member), like))
         delay = plan.member_delay(draws)
         for name in plan.controllers:
             lane = BatchMember(p, group.designs[name], out.tables[-1], scenario.speed_cascade, delay, setup, op)
             out.lanes.append(lane)
-            out.lane_member.append((member, name, len(out.tables) - 1))
+            out.lane_member.append((member, name))
     return out
 
 
@@ -172,7 +174,7 @@ def _run_lanes(group: MemberGroup, built: GroupLanes, timing, progress, n_total)
         BLOCK_PERIODS,
     )
     timing["engine"] += time.perf_counter() - start - timing["disturbances"] - timing["reduction"]
-    for b, (sim, (member, name, _)) in enumerate(zip(batch.members, built.lane_member)):
+    for b, (sim, (member, name)) in enumerate(zip(batch.members, built.lane_member)):
         built.outcomes[member, name] = _outcome(sim, acc, b, member, name)
 
 

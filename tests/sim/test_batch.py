@@ -85,6 +85,21 @@ def test_batch_members_match_their_runs_alone(plantwide):
     assert np.ptp([blk.x[-1, 12] for blk in second]) > 0.01 * MPA
 
 
+def test_members_that_share_a_disturbance_source_read_its_one_column(plantwide):
+    scenario, p, designs = plantwide
+    op = trim_mill(p)
+    shared, own = DisturbanceTable(scenario, p, op, 7), DisturbanceTable(scenario, p, op, 8)
+    members = [BatchMember(p, designs[name], table) for name, table in (("hinf", shared), ("ismc-hinf", own))]
+    members.append(BatchMember(p, designs["ismc-hinf"], shared))  # a second controller on the first's plant
+    batch = BatchSimulation(members)
+    assert batch.tables == [shared, own] and batch.columns.tolist() == [0, 1, 0]
+    blocks = batch.advance(1200)
+    for b, member in enumerate(members):
+        _assert_same_block(blocks[b], _alone(member, 1).advance(member.disturbances.block(0, 1200)))
+    with pytest.raises(ScenarioError, match=r"^dist: shape \(10, \d+, 3\) is not .* a column per disturbance source"):
+        batch.advance_with(np.zeros((10, batch.layout.n_disturbances, 3)))
+
+
 def test_members_of_several_chunks_and_a_spare_lane_match_their_runs_alone(plantwide):
     scenario, p, designs = plantwide
     op = trim_mill(p)

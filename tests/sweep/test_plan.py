@@ -128,7 +128,7 @@ def test_bad_sweep_fields_are_refused():
         _plan(["strip.youngs_modulus_mpa=±30%"], scenario="coil-change-thin-medium", schedule="thin")
 
 
-def test_a_disturbance_batch_gives_each_lane_its_tables_block_to_the_bit():
+def test_a_disturbance_batch_gives_each_table_its_block_to_the_bit():
     scenario = load_scenario(SCENARIOS / "eccentricity-medium.yaml")  # at each mill's own roll speeds
     plan = _plan(["stands.deformation_resistance_mpa=±20%"], scenario="eccentricity-medium", schedule="medium")
     mills = [to_params(plan.member_schedule(row)) for row in plan.draws()[:4]]
@@ -136,13 +136,27 @@ def test_a_disturbance_batch_gives_each_lane_its_tables_block_to_the_bit():
     paper = load_scenario(SCENARIOS / "paper-fig5.yaml")
     noisy = [DisturbanceTable(paper, p, trim_mill(p), seed) for seed, p in enumerate([plan.mill(plan.schedule)] * 3)]
     for group in (tables, noisy):
-        lanes = [len(group) - 1, 0, 0, *range(len(group))]  # lanes of one member share its table, in any order
-        for batch, table_of in ((DisturbanceBatch(group), range(len(group))), (DisturbanceBatch(group, lanes), lanes)):
-            for k0, k1 in ((0, 700), (900, 2100), (5000, 5001)):
-                got = batch.block(k0, k1)
-                assert got.shape[2] == len(table_of)
-                for b, t in enumerate(table_of):
-                    np.testing.assert_array_equal(got[:, :, b], group[t].block(k0, k1))
+        batch = DisturbanceBatch(group)
+        for k0, k1 in ((0, 700), (900, 2100), (5000, 5001)):
+            got = batch.block(k0, k1)
+            assert got.shape[2] == len(group)
+            for b, table in enumerate(group):
+                np.testing.assert_array_equal(got[:, :, b], table.block(k0, k1))
         assert np.ptp(batch.block(1000, 3000), axis=2).max() > 0  # the members' disturbances differ (speeds, seeds)
     with pytest.raises(ScenarioError, match=r"^tables\.1: not a table of the first one's scenario"):
         DisturbanceBatch([tables[0], noisy[0]])
+
+
+def test_a_table_made_like_another_shares_its_signals_and_gives_its_own_blocks():
+    paper = load_scenario(SCENARIOS / "paper-fig5.yaml")
+    plan = _plan(["stands.deformation_resistance_mpa=±20%"])
+    first, second = (plan.mill(plan.member_schedule(row)) for row in plan.draws()[:2])
+    like = DisturbanceTable(paper, first, trim_mill(first), 3)
+    made = DisturbanceTable(paper, second, trim_mill(second), 4, like)
+    alone = DisturbanceTable(paper, second, trim_mill(second), 4)
+    np.testing.assert_array_equal(made.block(0, 3000), alone.block(0, 3000))
+    shared = [a is b for a, b in zip(made.channels, like.channels)]
+    assert shared == [ch.kind != "noise" for ch in like.channels] and any(shared) and not all(shared)
+    other = load_scenario(SCENARIOS / "eccentricity-medium.yaml")
+    with pytest.raises(ScenarioError, match=r"^like: not a table of this scenario on a mill of this layout$"):
+        DisturbanceTable(paper, second, trim_mill(second), 4, DisturbanceTable(other, first, trim_mill(first), 3))
