@@ -102,9 +102,14 @@ class DisturbanceBatch:
     The tables differ in their seeds and mills; a signal that depends on neither (constant, sine, ramp) is
     computed once for all of them, and the noise of every table is taken from their stacked sequences in one
     step. Each entry adds its channels in the order its own table does, so the sums are the same to the bit.
+
+    ``ahead``: periods sampled at once when a block is asked for that was not sampled yet, the blocks after
+    it given as views of them while they last (blocks are asked for in order): a few numpy steps for many
+    periods of many tables cost less than the same steps block by block. Each sampling is fresh memory, so a
+    block given out is never written again.
     """
 
-    def __init__(self, tables: list[DisturbanceTable]):
+    def __init__(self, tables: list[DisturbanceTable], ahead: int = 0):
         first = tables[0]
         for i, table in enumerate(tables):
             same = _same(table.scenario, first.scenario) and table.layout == first.layout
@@ -116,9 +121,16 @@ class DisturbanceBatch:
             for c, ch in enumerate(first.channels)
             if isinstance(ch.signal, _HeldNoise)
         }
+        self.ahead = ahead
+        self._sampled, self._from = np.empty((0, self.layout.n_disturbances, len(tables))), 0
 
     def block(self, k0: int, k1: int) -> np.ndarray:
         """The disturbances of periods ``k0 <= k < k1`` of every table, (k1 - k0, n_disturbances, n_tables)."""
+        if not self._from <= k0 <= k1 <= self._from + len(self._sampled):
+            self._sampled, self._from = self._sample(k0, max(k1, k0 + self.ahead)), k0
+        return self._sampled[k0 - self._from : k1 - self._from]
+
+    def _sample(self, k0: int, k1: int) -> np.ndarray:
         t = np.arange(k0, k1) * self.period_s
         out = np.zeros((k1 - k0, self.layout.n_disturbances, len(self.tables)))
         for c, ch in enumerate(self.tables[0].channels):

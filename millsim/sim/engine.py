@@ -203,7 +203,7 @@ class Simulation:
         # where the run's state lives: member b of a batch's arrays (home), or arrays of its own
         self._bind(*(home or (EngineArrays(1, p.n_stands), 0)))
         self._views[0][:] = self.op.x
-        self._views[2][...] = pack_bank(p, self.feedforward(), controllers, cascade, control_delay_periods).table
+        pack_bank(self._bank, p, self.feedforward(), controllers, cascade, control_delay_periods)
         self._views[3][...] = pack_plant(p)
 
     def _bind(self, arrays: EngineArrays, b: int) -> None:

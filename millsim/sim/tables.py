@@ -115,11 +115,16 @@ def check_delay_periods(periods) -> int:
 
 
 def pack_bank(
-    p: MillParams, op: OperatingPoint, controllers: list[LooperController], cascade: bool, delay_periods: int = 0
-) -> Bank:
-    """A fresh controller table for a mill at its operating point, no faults, no limits; every looper's
-    command acts ``delay_periods`` control periods after the sample it is computed from."""
-    bank = Bank(np.zeros((slots.BANK_SLOTS, p.n_stands)))
+    bank: Bank,
+    p: MillParams,
+    op: OperatingPoint,
+    controllers: list[LooperController],
+    cascade: bool,
+    delay_periods: int = 0,
+) -> None:
+    """Fill ``bank`` afresh: the controller table of a mill at its operating point, no faults, no limits; every
+    looper's command acts ``delay_periods`` control periods after the sample it is computed from."""
+    bank.table[...] = 0.0
     for j, controller in enumerate(controllers):
         bank.set_controller(j, controller)
     bank.theta_ref[:], bank.sigma_ref[:] = p.loopers.theta_ref_rad, p.loopers.sigma_ref_pa
@@ -127,4 +132,3 @@ def pack_bank(
     bank.speed_corr_limit[:], bank.torque_min[:], bank.torque_max[:] = np.inf, -np.inf, np.inf
     bank.cascade[0] = cascade
     bank.delay_periods[:] = check_delay_periods(delay_periods)
-    return bank

@@ -30,6 +30,7 @@ from millsim.sweep.plan import SweepPlan
 # periods per advance: the records of a group's block stay in the cache until they are folded (a 2-stand lane
 # records 120 bytes a period: 200 periods of 100 lanes are 2.4 MB)
 BLOCK_PERIODS = 200
+DISTURBANCE_PERIODS_AHEAD = 1000  # sampled at once: a fifth of the numpy steps, 2.3 MB for 36 members of a looper
 
 
 @dataclass(frozen=True)
@@ -87,7 +88,7 @@ class GroupLanes:
     def disturbances(self) -> DisturbanceBatch:
         """The members' disturbances, block by block, a column per table: a member's lanes are given the same
         table, so ``BatchSimulation`` reads them from its one column."""
-        return DisturbanceBatch(self.tables)
+        return DisturbanceBatch(self.tables, DISTURBANCE_PERIODS_AHEAD)
 
 
 def group_lanes(group: MemberGroup) -> GroupLanes:

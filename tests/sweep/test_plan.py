@@ -135,13 +135,14 @@ def test_a_disturbance_batch_gives_each_table_its_block_to_the_bit():
     tables = [DisturbanceTable(scenario, p, trim_mill(p), seed) for seed, p in enumerate(mills)]
     paper = load_scenario(SCENARIOS / "paper-fig5.yaml")
     noisy = [DisturbanceTable(paper, p, trim_mill(p), seed) for seed, p in enumerate([plan.mill(plan.schedule)] * 3)]
+    spans = ((0, 700), (900, 2100), (5000, 5001), *((k, k + 200) for k in range(5001, 6400, 200)))
     for group in (tables, noisy):
-        batch = DisturbanceBatch(group)
-        for k0, k1 in ((0, 700), (900, 2100), (5000, 5001)):
-            got = batch.block(k0, k1)
-            assert got.shape[2] == len(group)
-            for b, table in enumerate(group):
-                np.testing.assert_array_equal(got[:, :, b], table.block(k0, k1))
+        for batch in (DisturbanceBatch(group), DisturbanceBatch(group, ahead=1000)):  # blocks sampled ahead, too
+            for k0, k1 in spans:
+                got = batch.block(k0, k1)
+                assert got.shape[2] == len(group)
+                for b, table in enumerate(group):
+                    np.testing.assert_array_equal(got[:, :, b], table.block(k0, k1))
         assert np.ptp(batch.block(1000, 3000), axis=2).max() > 0  # the members' disturbances differ (speeds, seeds)
     with pytest.raises(ScenarioError, match=r"^tables\.1: not a table of the first one's scenario"):
         DisturbanceBatch([tables[0], noisy[0]])
