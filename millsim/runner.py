@@ -24,7 +24,7 @@ from millsim.params import MillParams
 from millsim.physics.linearize import looper_model
 from millsim.physics.trim import isolated_looper, trim_mill
 from millsim.scenario import CoilChange, ControllerSet, Scenario
-from millsim.schedule import Schedule, to_params
+from millsim.schedule import Schedule, to_params, trimmed_params
 from millsim.setpoint import apply_setpoint
 from millsim.signals import DisturbanceTable
 from millsim.sim import kernel
@@ -38,8 +38,10 @@ DEFAULT_OPTIONS = ControllerOptions()  # frozen, so one shared default is safe
 
 def build_mill(scenario: Scenario, schedule: Schedule) -> MillParams:
     """The plant a scenario runs: the whole mill, or the paper's isolated looper when ``looper`` is set."""
-    p = to_params(schedule)
-    return isolated_looper(p, scenario.looper) if scenario.looper is not None else p
+    if scenario.looper is None:
+        return to_params(schedule)
+    p, op = trimmed_params(schedule)
+    return isolated_looper(p, scenario.looper, op)
 
 
 def scenario_options(scenario: Scenario, options: ControllerOptions = DEFAULT_OPTIONS) -> ControllerOptions:

@@ -9,7 +9,7 @@ or looper, the field and the reason.
 import hashlib
 import json
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
@@ -23,6 +23,9 @@ from millsim.physics.flow_stress import pass_resistance_pa
 from millsim.physics.looper import roll_lift_m
 from millsim.units import DEG, MM, MPA
 from millsim.validation import describe_validation_error
+
+if TYPE_CHECKING:  # the trim depends on the params this module builds: imported late, below
+    from millsim.physics.trim import OperatingPoint
 
 MAX_REDUCTION = 0.60
 MAX_STANDS = fields.MAX_STANDS
@@ -192,6 +195,11 @@ def stand_resistances_pa(s: Schedule) -> np.ndarray:
 
 def to_params(s: Schedule) -> MillParams:
     """SI parameters of the whole mill; runs the trim once so mass-flow problems surface here."""
+    return trimmed_params(s)[0]
+
+
+def trimmed_params(s: Schedule) -> "tuple[MillParams, OperatingPoint]":
+    """``to_params`` and the trim it ran, for a caller that needs both (the isolated looper's segment)."""
     from millsim.physics.trim import trim_mill  # trim depends on params only; imported late to keep layers flat
 
     col = lambda seq, attr, scale=1.0: np.array([getattr(e, attr) * scale for e in seq])
@@ -231,8 +239,7 @@ def to_params(s: Schedule) -> MillParams:
         exit_tension_pa=s.exit_tension_mpa * MPA,
     )
     _check_geometry(params)
-    trim_mill(params)
-    return params
+    return params, trim_mill(params)
 
 
 def _check_geometry(p: MillParams) -> None:

@@ -63,6 +63,8 @@ def trim_mill(p: MillParams) -> OperatingPoint:
 
 
 def _check_slips(p: MillParams, s_f, s_b) -> None:
+    if np.all((s_f >= 0.0) & (s_f < 0.5) & np.isfinite(s_b) & (s_b < 1.0)):  # else the loop below names the stand
+        return
     for name, f, b in zip(p.stands.names, s_f, s_b):
         if not (np.isfinite(f) and 0.0 <= f < 0.5):
             raise ScheduleError(
@@ -74,6 +76,8 @@ def _check_slips(p: MillParams, s_f, s_b) -> None:
 
 
 def _check_speed_limits(p: MillParams, speeds) -> None:
+    if np.all((speeds > 0.0) & (speeds <= p.stands.max_roll_speed_m_s)):  # NaN fails: the loop below names the stand
+        return
     for name, v, vmax in zip(p.stands.names, speeds, p.stands.max_roll_speed_m_s):
         if not (np.isfinite(v) and 0.0 < v <= vmax):
             raise ScheduleError(
@@ -82,14 +86,15 @@ def _check_speed_limits(p: MillParams, speeds) -> None:
             )
 
 
-def isolated_looper(p: MillParams, number: int) -> MillParams:
+def isolated_looper(p: MillParams, number: int, op: OperatingPoint | None = None) -> MillParams:
     """The paper's single-looper plant as a two-stand segment of the mill around looper ``number``.
 
     Section 2.2 holds sigma_{i-1}, sigma_{i+1} and V_R^{i+1} invariant: here they are the segment's
-    boundary tensions (the neighbours' references) and its master stand, whose speed is the mill's trim.
+    boundary tensions (the neighbours' references) and its master stand, whose speed is the mill's trim
+    (``op``, if the caller has it).
     """
     j = p.looper_index(number)
-    op = trim_mill(p)
+    op = trim_mill(p) if op is None else op
     lp, st = p.loopers, p.stands
     tensions = np.concatenate(([p.entry_tension_pa], lp.sigma_ref_pa, [p.exit_tension_pa]))
     pick_stands = lambda arr: arr[j : j + 2]

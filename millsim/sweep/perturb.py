@@ -64,9 +64,9 @@ class Perturbation:
         return self.schedule.model_copy(
             update={
                 **top,
-                "strip": self.schedule.strip.model_copy(update=strip),
-                "stands": [e.model_copy(update=u) for e, u in zip(self.schedule.stands, entries["stands"])],
-                "loopers": [e.model_copy(update=u) for e, u in zip(self.schedule.loopers, entries["loopers"])],
+                "strip": _changed(self.schedule.strip, strip),
+                "stands": [_changed(e, u) for e, u in zip(self.schedule.stands, entries["stands"])],
+                "loopers": [_changed(e, u) for e, u in zip(self.schedule.loopers, entries["loopers"])],
             }
         )
 
@@ -87,6 +87,12 @@ class Perturbation:
     @cached_property
     def _nominal_k_mpa(self) -> np.ndarray:
         return stand_resistances_pa(self.schedule) / MPA
+
+
+def _changed(model, update: dict):
+    """``model`` with ``update``: the model itself when nothing changes (schedule models are frozen, so members
+    can share the entries a sweep does not vary)."""
+    return model.model_copy(update=update) if update else model
 
 
 def _moved(d: Dimension, nominal: float, x: float) -> float:
