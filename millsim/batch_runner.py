@@ -29,7 +29,7 @@ from millsim.runner import (
 )
 from millsim.scenario import ControllerSet, Event, Scenario
 from millsim.schedule import Schedule, schedule_hash
-from millsim.signals import DisturbanceTable
+from millsim.signals import DisturbanceBatch, DisturbanceTable
 from millsim.sim import kernel
 from millsim.sim.batch import BatchMember, BatchSimulation, LaneBlock
 from millsim.sim.engine import Block, member_block
@@ -181,14 +181,41 @@ def run_together(requests: Sequence[RunRequest]) -> list[SimResult]:
 
 
 def _stacked(tables: Sequence[DisturbanceTable], batch: BatchSimulation) -> Disturbances:
-    """The members' disturbances side by side; a member that stopped or finished gets zeros (it does not move)."""
+    """The members' disturbances side by side; a member that stopped or finished gets zeros (it does not move).
+
+    Members of one scenario are sampled together (``DisturbanceBatch``: the values their own tables give, to the
+    bit, for a fraction of the cost); a batch's members may run different scenarios, so one sampler per scenario."""
+    groups = _by_scenario(tables)
+    samplers = [(_index(members), DisturbanceBatch([tables[b] for b in members])) for members in groups]
 
     def block(k0: int, k1: int) -> np.ndarray:
         dist = np.zeros((k1 - k0, batch.layout.n_disturbances, batch.n_members))
         running = batch.running
-        for b, table in enumerate(tables):
-            if running[b]:
-                dist[:, :, b] = table.block(k0, k1)
+        for members, sampler in samplers:
+            if running[members].any():
+                dist[:, :, members] = sampler.block(k0, k1)
+        if not running.all():
+            dist[:, :, ~running] = 0.0
         return dist
 
     return block
+
+
+def _by_scenario(tables: Sequence[DisturbanceTable]) -> list[list[int]]:
+    """The indices of ``tables`` grouped by their scenario and mill layout, in order of first appearance."""
+    groups: list[list[int]] = []
+    for b, table in enumerate(tables):
+        same = (g for g in groups if tables[g[0]].scenario == table.scenario and tables[g[0]].layout == table.layout)
+        group = next(same, None)
+        if group is None:
+            groups.append([b])
+        else:
+            group.append(b)
+    return groups
+
+
+def _index(members: list[int]) -> slice | np.ndarray:
+    """``members`` as a slice where they are consecutive (the cases of a scenario are), which numpy assigns faster."""
+    if members == list(range(members[0], members[-1] + 1)):
+        return slice(members[0], members[-1] + 1)
+    return np.array(members)
