@@ -4,6 +4,7 @@
 with the same scenario, schedule, controller set and seed gives the same result wherever it runs.
 """
 
+import pickle
 from collections.abc import Callable, Mapping
 from dataclasses import replace
 
@@ -21,7 +22,7 @@ from millsim.control.plantwide import criterion_of, plant_controllers
 from millsim.errors import MillsimError, ScenarioError
 from millsim.kpi import mean_kpis, run_kpis
 from millsim.params import MillParams
-from millsim.physics.linearize import looper_model
+from millsim.physics.linearize import LinearModel, looper_model
 from millsim.physics.trim import isolated_looper, trim_mill
 from millsim.scenario import CoilChange, ControllerSet, Scenario
 from millsim.schedule import Schedule, to_params
@@ -56,9 +57,29 @@ def design_looper(
     if is_plant_wide(check_controller_name(name)):
         j = p.looper_index(number)
         return plant_controllers(coupled_model(p, trim_mill(p), cascade), [name] * p.n_loopers, options)[j]
-    segment = isolated_looper(p, number)
-    op = trim_mill(segment)
-    return design_controller(name, looper_model(segment, op.x, op.u), options)
+    return design_controller(name, isolated_model(isolated_looper(p, number)), options)
+
+
+# The looper models made in this process, by the segment's value: the design cache's key is the model itself,
+# so every design of a looper linearised its segment anew (complex-step Jacobians, about 1.5 ms), and the
+# regression's cases designed the same few segments hundreds of times. The model is a function of the
+# segment's value alone, so an entry is what the current code produces; bounded, as a server process lives long.
+_ISOLATED_MODELS: dict[bytes, LinearModel] = {}
+_ISOLATED_MODELS_MAX = 256
+
+
+def isolated_model(segment: MillParams) -> LinearModel:
+    """The paper's looper model (``looper_model``) of a two-stand ``segment`` at its trim."""
+    key = pickle.dumps(segment, protocol=pickle.HIGHEST_PROTOCOL)
+    model = _ISOLATED_MODELS.get(key)
+    if model is None:
+        if len(_ISOLATED_MODELS) >= _ISOLATED_MODELS_MAX:
+            _ISOLATED_MODELS.clear()
+        op = trim_mill(segment)
+        model = _ISOLATED_MODELS[key] = looper_model(segment, op.x, op.u)
+        for a in (model.A, model.B, model.D):
+            a.flags.writeable = False  # shared by every design of this segment: none may change it
+    return model
 
 
 def design_loopers(
