@@ -8,6 +8,7 @@ member's trajectory in a batch is its trajectory alone (``tests/sim/test_batch.p
 change nothing (``tests/test_batch_runner.py`` compares the KPIs).
 """
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 
@@ -15,6 +16,8 @@ import numpy as np
 
 from millsim.control.base import ControllerOptions
 from millsim.errors import ScenarioError
+from millsim.health import strip_break_reason
+from millsim.kpi_stream import BREAK_J, BREAK_T, BREAK_VALUE, KpiAccumulator
 from millsim.physics.trim import trim_mill
 from millsim.runner import (
     BLOCK_PERIODS,
@@ -32,7 +35,7 @@ from millsim.schedule import Schedule, schedule_hash
 from millsim.signals import DisturbanceBatch, DisturbanceTable
 from millsim.sim import kernel
 from millsim.sim.batch import BatchMember, BatchSimulation, LaneBlock
-from millsim.sim.engine import Block, member_block
+from millsim.sim.engine import STATUS_NAMES, Block, member_block
 from millsim.sim.result import SimResult
 
 Disturbances = Callable[[int, int], np.ndarray]  # (k0, k1) -> (k1 - k0, n_disturbances, n_members), SI
@@ -178,6 +181,111 @@ def run_together(requests: Sequence[RunRequest]) -> list[SimResult]:
     return [
         replace(assemble_result(sim, blocks[b], dists[b], logs[b]), engine_s=share) for b, sim in enumerate(members)
     ]
+
+
+@dataclass(frozen=True)
+class FoldedRun:
+    """A run of ``fold_together``: the engine's ``status`` (ok, slack, diverged) and ``message``, its KPIs as
+    ``KpiAccumulator`` folds them (``run_kpis``' figures, to rounding), its first strip break (its one line, "" if
+    none) and, where it was kept, its ``SimResult``."""
+
+    status: str
+    message: str
+    kpis: dict
+    strip_break: str
+    result: SimResult | None
+    engine_s: float
+
+
+def fold_together(requests: Sequence[RunRequest], keep_results: Sequence[bool]) -> list[FoldedRun]:
+    """The requests of ``run_together`` on one BatchSimulation, each reduced to its KPIs and health as the blocks
+    arrive; the ``SimResult`` of the runs with ``keep_results[b]`` and of every run that stopped or broke its strip
+    (what a report draws), assembled from the records only for them."""
+    runs = TogetherRuns.of(requests)
+    batch = runs.batch
+    folds = _KpiFolds(runs, [r.scenario.window_start_s() for r in requests])
+    records = _Records([sim.bank for sim in batch.members])
+
+    def on_advance(k0: int, dist: np.ndarray, lanes: LaneBlock) -> None:
+        folds.add(k0, dist, lanes)
+        records.add(k0, dist, lanes)
+
+    logs = runs.drive(on_advance, lambda b: folds.references_changed())
+    share = batch.engine_s / batch.n_members
+    out = []
+    for b, sim in enumerate(batch.members):
+        status = STATUS_NAMES[sim.status]
+        message = "" if status == "ok" else f"{status} at t = {sim.t_s:.3f} s"  # as assemble_result says it
+        acc = folds.of(b)
+        broke = _strip_break(acc, b)
+        result = None
+        if keep_results[b] or status != "ok" or broke:
+            result = replace(assemble_result(sim, *records.member(b), logs[b]), engine_s=share)
+        out.append(FoldedRun(status, message, acc.kpis(b), broke, result, share))
+    return out
+
+
+class _KpiFolds:
+    """A ``KpiAccumulator`` per KPI window and run length among the members: an accumulator counts one window's
+    samples for all its members, and the cases of a batch may run scenarios of different windows and lengths.
+    Each folds every member's lanes (the fold is compiled and cheap) until its members' runs end, and answers
+    only for its own members."""
+
+    def __init__(self, runs: TogetherRuns, window_starts: list[float]):
+        params = [sim.params for sim in runs.batch.members]
+        self.period_s = runs.batch.period_s
+        self.banks = [sim.bank for sim in runs.batch.members]
+        self.keys = list(zip(window_starts, runs.n_totals))
+        self.accs = {key: KpiAccumulator(params, key[0]) for key in dict.fromkeys(self.keys)}
+
+    def add(self, k0: int, dist: np.ndarray, lanes: LaneBlock) -> None:
+        for (_, n_total), acc in self.accs.items():
+            if k0 < n_total:  # a block never straddles a member's end (drive_batch stops there)
+                acc.add(lanes, dist, k0, self.period_s, self.banks)
+
+    def references_changed(self) -> None:
+        for acc in self.accs.values():
+            acc.references_changed()
+
+    def of(self, b: int) -> KpiAccumulator:
+        return self.accs[self.keys[b]]
+
+
+def _strip_break(acc: KpiAccumulator, b: int) -> str:
+    """Member ``b``'s first strip break as ``acc`` noted it, or "". Only the strip break: the regression has always
+    judged a looper's angle by its KPIs, not by its range (``KpiAccumulator.failure`` also reports that)."""
+    t = acc.health[BREAK_T, b]
+    if math.isnan(t):
+        return ""
+    j = int(acc.health[BREAK_J, b])
+    return strip_break_reason(acc.looper_numbers[j], acc.health[BREAK_VALUE, b], t, acc.limits[0, j, b])
+
+
+class _Records:
+    """Every advance's records as the engine wrote them (the buffer is fresh each advance), the disturbances at
+    the recorded periods and the members' references during it: what assembles a member's ``SimResult`` later,
+    for the few members whose traces are wanted, without cutting a Block per member and advance."""
+
+    def __init__(self, banks: list):
+        self.banks = banks
+        self.advances: list[tuple[LaneBlock, np.ndarray, list[tuple[np.ndarray, ...]]]] = []
+
+    def add(self, k0: int, dist: np.ndarray, lanes: LaneBlock) -> None:
+        refs: list[tuple[np.ndarray, ...]] = [
+            (b.theta_ref.copy(), b.sigma_ref.copy(), b.speed_ff.copy(), b.torque_ff.copy()) for b in self.banks
+        ]
+        self.advances.append((lanes, dist[lanes.k - k0], refs))
+
+    def member(self, b: int) -> tuple[list[Block], list[np.ndarray]]:
+        """Member ``b``'s Blocks and the disturbances at their samples, as ``run_together`` keeps them."""
+        blocks, dists = [], []
+        for lanes, dist, refs in self.advances:
+            ks = lanes.member_periods(b)
+            x, u, u0, u1, s = (v[b % lanes.width] for v in lanes.member_views(b))
+            held = (np.broadcast_to(a, (ks.size, a.size)) for a in refs[b])  # the values held during the block
+            blocks.append(Block(ks, x, u, u0, u1, s, *held))
+            dists.append(dist[: ks.size, :, b])
+        return blocks, dists
 
 
 def _stacked(tables: Sequence[DisturbanceTable], batch: BatchSimulation) -> Disturbances:

@@ -1,15 +1,19 @@
-"""Runs that share a batch give what they give alone: ``run_together`` against ``run_scenario``, bit for bit."""
+"""Runs that share a batch give what they give alone: ``run_together`` against ``run_scenario``, bit for bit, and
+``fold_together``'s KPIs against ``run_kpis`` of the same runs."""
 
 from dataclasses import fields
 
 import numpy as np
 import pytest
 
-from millsim.batch_runner import RunRequest, run_together
+from millsim.batch_runner import RunRequest, fold_together, run_together
 from millsim.errors import ScenarioError
-from millsim.runner import run_scenario
-from millsim.scenario import load_scenario
+from millsim.health import strip_break_tension_pa
+from millsim.kpi import run_kpis
+from millsim.runner import build_mill, run_scenario
+from millsim.scenario import load_scenario, parse_scenario
 from millsim.schedule import load_schedule
+from services.regress.worker import run_health
 from tests.conftest import SCENARIOS, SCHEDULES
 
 pytestmark = pytest.mark.slow
@@ -72,3 +76,41 @@ def test_runs_that_cannot_share_a_batch_are_refused():
     other = requests[0].scenario.model_copy(update={"record_every": 1})
     with pytest.raises(ScenarioError, match=r"^runs\.1: record_every=1 differs from the first run's$"):
         run_together([requests[0], RunRequest(other, requests[0].schedule, requests[0].controller_set, 0)])
+
+
+def test_folded_runs_have_the_kpis_and_results_of_their_runs_alone():
+    """Members of different KPI windows and lengths in one batch: each gets ``run_kpis``' figures (to rounding) and,
+    where asked for, the result it has alone, bit for bit."""
+    requests = _requests()
+    keep = [True, False, True, False, False]
+    folded = fold_together(requests, keep)
+    for r, got, kept in zip(requests, folded, keep):
+        want = run_scenario(r.scenario, r.schedule, r.controller_set, r.seed, r.options)
+        expected = run_kpis(want, r.scenario.window_start_s())
+        for group in ("loopers", "stands"):
+            for key, row in expected[group].items():
+                for name, value in row.items():
+                    mine = got.kpis[group][key][name]
+                    assert (mine is value is None) or mine == pytest.approx(value, rel=1e-12, abs=1e-15), name
+        assert (got.status, got.message, got.strip_break) == ("ok", "", "")
+        assert (got.result is not None) == kept
+        if kept:
+            np.testing.assert_array_equal(got.result.sigma_pa, want.sigma_pa)
+            np.testing.assert_array_equal(got.result.theta_ref_rad, want.theta_ref_rad)
+
+
+def test_a_folded_run_that_breaks_its_strip_says_so_as_the_regression_did():
+    """The strip break the fold notices is the one ``run_health`` finds in the whole result, with its result kept."""
+    schedule = load_schedule(SCHEDULES / "paper-table2.yaml")
+    pull = {"channel": "w_xi_cm_s", "loopers": [4], "start_s": 0.5, "signal": {"kind": "constant", "value": -500.0}}
+    doc = {"schedule": "paper-table2.yaml", "looper": 4, "duration_s": 1.5, "controllers": ["hinf"]}
+    tears = parse_scenario({**doc, "name": "tears", "disturbances": [pull]})
+    holds = parse_scenario(
+        {**doc, "name": "holds", "disturbances": [{**pull, "signal": {"kind": "constant", "value": -0.4}}]}
+    )
+    requests = [RunRequest(s, schedule, s.controller_sets()[0], 0) for s in (tears, holds)]
+    broke, held = fold_together(requests, [False, False])
+    alone = run_scenario(tears, schedule, tears.controller_sets()[0], 0)
+    p = build_mill(tears, schedule)
+    assert ("strip-break", broke.strip_break) == run_health(alone, strip_break_tension_pa(p))
+    assert broke.result is not None and held.result is None and held.strip_break == ""

@@ -1,10 +1,11 @@
 """What runs on a worker (pool process or Dask worker): cases, or one controller design to warm the cache.
 
-``run_cases`` runs cases that share a mill and a controller set on one batch (``millsim.batch_runner``: each
-gets the result ``run_scenario`` gives it alone), ``run_case`` one case alone (a coil change), and both send
-back only what the report needs: a health verdict, the KPIs of every looper and, for the first seed of each
-scenario, decimated traces. A crash or a divergence becomes a ``CaseResult`` with its reason, never an
-exception, so the rest of the batch completes.
+``run_cases`` runs cases that share a mill and a controller set on one batch (``millsim.batch_runner.
+fold_together``: each run is the one ``run_scenario`` gives alone, its KPIs and strip break folded as its blocks
+arrive, its records assembled only where traces are wanted), ``run_case`` one case alone (a coil change), and
+both send back only what the report needs: a health verdict, the KPIs of every looper and, for the first seed of
+each scenario or a failed run, decimated traces. A crash or a divergence becomes a ``CaseResult`` with its
+reason, never an exception, so the rest of the batch completes.
 """
 
 import math
@@ -17,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from millsim.batch_runner import RunRequest, run_together
+from millsim.batch_runner import FoldedRun, RunRequest, fold_together
 from millsim.control.base import ControllerOptions
 from millsim.errors import MillsimError
 from millsim.health import strip_break_reason, strip_break_tension_pa
@@ -76,7 +77,6 @@ def run_cases(cases: list) -> list[CaseResult]:
     runnable = []
     try:  # the batch's one mill: its cases share the schedule and the looper
         mill = build_mill(cases[0].scenario, cases[0].schedule)
-        flow_stress_pa = strip_break_tension_pa(mill)
     except Exception as exc:  # noqa: BLE001 - as run_case: every case fails with the reason
         return [_crashed(c, exc, 0.0) for c in cases]
     for i, case in enumerate(cases):
@@ -89,13 +89,43 @@ def run_cases(cases: list) -> list[CaseResult]:
         RunRequest(c.scenario, c.schedule, c.controller_set, c.seed, c.options) for c in (cases[i] for i in runnable)
     ]
     try:
-        together = run_together(requests) if requests else []
+        together = fold_together(requests, [cases[i].keep_traces for i in runnable]) if requests else []
     except Exception as exc:  # noqa: BLE001 - a batch that cannot start: every case fails with the reason
         return [results.get(i) or _crashed(c, exc, 0.0) for i, c in enumerate(cases)]
     share = (time.perf_counter() - t0) / max(1, len(requests))  # the batch's wall time, shared by its cases
-    for i, r in zip(runnable, together):
-        results[i] = judged(cases[i], r, share, flow_stress_pa)
+    for i, run in zip(runnable, together):
+        results[i] = judged_folded(cases[i], run, share)
     return [results[i] for i in range(len(cases))]
+
+
+def judged_folded(case, run: FoldedRun, wall_s: float) -> CaseResult:
+    """``judged`` for a run of a batch reduced as it ran: the same verdict, from the engine's status, the strip
+    break the fold noticed and the folded KPIs; traces where the report draws them."""
+    status, reason, kpis, traces = "crashed", "", None, None
+    try:
+        status, reason = (run.status, run.message) if run.status != "ok" else ("ok", "")
+        if status == "ok" and run.strip_break:
+            status, reason = "strip-break", run.strip_break
+        if status == "ok":
+            kpis = run.kpis
+            status, reason = kpi_health(kpis)
+        if run.result is not None and (case.keep_traces or status != "ok"):
+            traces = decimated_traces(run.result)
+    except Exception as exc:  # noqa: BLE001 - as run_case
+        reason = crash_reason(exc)
+    return CaseResult(
+        case.scenario_name,
+        case.key,
+        case.controller_set.label,
+        case.seed,
+        status,
+        reason,
+        kpis if status == "ok" else None,
+        traces,
+        wall_s,
+        worker_name(),
+        run.engine_s,
+    )
 
 
 def judged(case, r: SimResult, wall_s: float, flow_stress_pa: np.ndarray) -> CaseResult:
