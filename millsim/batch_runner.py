@@ -121,11 +121,17 @@ class TogetherRuns:
         first = requests[0].scenario
         members, tables, options = [], [], []
         designs: dict[tuple, list] = {}  # runs that share a mill and a controller set share its designs
+        shared: dict[tuple, DisturbanceTable] = {}
         for r in requests:
             p = build_mill(r.scenario, r.schedule)
             check_events(r.scenario, p)
             options.append(scenario_options(r.scenario, r.options))
-            tables.append(DisturbanceTable(r.scenario, p, trim_mill(p), r.seed))
+            # runs of one scenario on one mill with one seed (under different controllers) have the same
+            # disturbances: one table, which the batch samples once for all of them (_stacked)
+            noise = (id(r.scenario), schedule_hash(r.schedule), r.scenario.looper, r.seed)
+            if noise not in shared:
+                shared[noise] = DisturbanceTable(r.scenario, p, trim_mill(p), r.seed)
+            tables.append(shared[noise])
             cascade = r.scenario.speed_cascade  # a plant-wide design models the cascade when the run has it
             key = (
                 schedule_hash(r.schedule),
@@ -292,9 +298,13 @@ def _stacked(tables: Sequence[DisturbanceTable], batch: BatchSimulation) -> Dist
     """The members' disturbances side by side; a member that stopped or finished gets zeros (it does not move).
 
     Members of one scenario are sampled together (``DisturbanceBatch``: the values their own tables give, to the
-    bit, for a fraction of the cost); a batch's members may run different scenarios, so one sampler per scenario."""
-    groups = _by_scenario(tables)
-    samplers = [(_index(members), DisturbanceBatch([tables[b] for b in members])) for members in groups]
+    bit, for a fraction of the cost), and members that share a table (one seed under several controllers) have
+    it sampled once; a batch's members may run different scenarios, so one sampler per scenario."""
+    samplers = []
+    for members in _by_scenario(tables):
+        distinct = list({id(tables[b]): tables[b] for b in members}.values())
+        lanes = [next(i for i, t in enumerate(distinct) if t is tables[b]) for b in members]
+        samplers.append((_index(members), DisturbanceBatch(distinct, lanes)))
 
     def block(k0: int, k1: int) -> np.ndarray:
         dist = np.zeros((k1 - k0, batch.layout.n_disturbances, batch.n_members))

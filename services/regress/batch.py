@@ -2,10 +2,10 @@
 scenarios complete.
 
 Every distinct controller design the cases need is one task (the slow PID tunings first). Cases that share
-a mill and a controller set (the same schedule, looper, controller set, options, control period, substeps
-and recording: the seeds of a scenario, and the scenarios of one schedule) run together on one
-``BatchSimulation`` (``worker.run_cases``, ``millsim.batch_runner.run_together``), each with its own
-disturbances and events and the result it has alone; a case that changes coil runs alone. A batch is
+a mill (the same schedule, looper, options, control period, substeps and recording: the seeds of a scenario
+under every controller set, and the scenarios of one schedule) run together on one ``BatchSimulation``, up to
+``MAX_BATCH_CASES`` at a time (``worker.run_cases``, ``millsim.batch_runner.fold_together``), each with its own
+controllers, disturbances and events and the result it has alone; a case that changes coil runs alone. A batch is
 submitted as soon as all its designs are in the cache, so the workers never tune the same PID twice and the
 cores stay busy while a long tuning runs. When the last case of a scenario is back, its figure is drawn here
 (``svg``: milliseconds), while the workers run on. Results come back in case order whatever the executor.
@@ -55,23 +55,43 @@ def design_tasks(case: Case) -> dict[tuple, DesignTask]:
     return tasks
 
 
+# A batch holds at most this many cases: the cases of a mill under every controller set are a few hundred
+# (the paper's looper: 16 seeds of two scenarios under five controllers), and the pool's workers share them out
+# by batch, so a handful of batches per mill keeps both cores busy to the end.
+MAX_BATCH_CASES = 48
+
+
 def batch_key(case: Case) -> tuple | None:
-    """What a case must share with others to run in their batch (None: it runs alone, a coil change)."""
+    """What a case must share with others to run in their batch (None: it runs alone, a coil change): the mill and
+    the engine's settings. Controller sets may differ: each member has its own controllers, and the cases of one
+    scenario and seed under different controllers then share their disturbances (``batch_runner._stacked``)."""
     s = case.scenario
     if s.coil_change_schedules():
         return None
-    sets = case.controller_set.model_dump_json()
     engine = (s.control_period_s, s.substeps, s.record_every)
-    return (schedule_hash(case.schedule), s.looper, sets, case.options, *engine)
+    return (schedule_hash(case.schedule), s.looper, case.options, *engine)
 
 
 def case_batches(cases: list[Case]) -> list[list[int]]:
-    """The cases' indices grouped by ``batch_key``, in order of first appearance; each coil change alone."""
+    """The cases' indices grouped by ``batch_key`` (each coil change alone), in order of first appearance, cut
+    into batches of at most ``MAX_BATCH_CASES`` that keep the cases of one scenario and seed together."""
     groups: dict = {}
     for i, case in enumerate(cases):
         key = batch_key(case)
         groups.setdefault(("alone", i) if key is None else key, []).append(i)
-    return list(groups.values())
+    return [batch for group in groups.values() for batch in _cut(cases, group)]
+
+
+def _cut(cases: list[Case], group: list[int]) -> list[list[int]]:
+    by_noise: dict[tuple, list[int]] = {}
+    for i in group:
+        by_noise.setdefault((cases[i].scenario_name, cases[i].seed), []).append(i)
+    batches: list[list[int]] = [[]]
+    for same in by_noise.values():
+        if batches[-1] and len(batches[-1]) + len(same) > MAX_BATCH_CASES:
+            batches.append([])
+        batches[-1].extend(same)
+    return batches
 
 
 def run_batch(cases: list[Case], executor, progress: Progress | None = None, figures: bool = True) -> BatchRun:

@@ -1,6 +1,6 @@
 """What runs on a worker (pool process or Dask worker): cases, or one controller design to warm the cache.
 
-``run_cases`` runs cases that share a mill and a controller set on one batch (``millsim.batch_runner.
+``run_cases`` runs cases that share a mill on one batch (``millsim.batch_runner.
 fold_together``: each run is the one ``run_scenario`` gives alone, its KPIs and strip break folded as its blocks
 arrive, its records assembled only where traces are wanted), ``run_case`` one case alone (a coil change), and
 both send back only what the report needs: a health verdict, the KPIs of every looper and, for the first seed of
@@ -68,7 +68,7 @@ def run_case(case) -> CaseResult:
 
 
 def run_cases(cases: list) -> list[CaseResult]:
-    """Run cases that share a mill and a controller set together on one batch (``batch.batch_key``), each judged as
+    """Run cases that share a mill together on one batch (``batch.batch_key``), each judged as
     ``run_case`` judges it alone; a case whose scenario cannot run on its mill fails alone, with its reason."""
     if len(cases) == 1 or cases[0].coil_schedules:
         return [run_case(c) for c in cases]
