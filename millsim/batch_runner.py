@@ -296,6 +296,8 @@ class _Records:
 
 def _stacked(tables: Sequence[DisturbanceTable], batch: BatchSimulation) -> Disturbances:
     """The members' disturbances side by side; a member that stopped or finished gets zeros (it does not move).
+    Each block is the same memory, written over by the next: its consumers (the engine, ``on_advance``) copy what
+    they keep.
 
     Members of one scenario are sampled together (``DisturbanceBatch``: the values their own tables give, to the
     bit, for a fraction of the cost), and members that share a table (one seed under several controllers) have
@@ -306,12 +308,17 @@ def _stacked(tables: Sequence[DisturbanceTable], batch: BatchSimulation) -> Dist
         lanes = [next(i for i, t in enumerate(distinct) if t is tables[b]) for b in members]
         samplers.append((_index(members), DisturbanceBatch(distinct, lanes)))
 
+    # one buffer for every block: a block is megabytes, and memory that is fresh each time (a pool worker's malloc
+    # maps every large block anew) is faulted in page by page; nothing keeps a block past its advance
+    buffer = np.zeros((0, batch.layout.n_disturbances, batch.n_members))
+
     def block(k0: int, k1: int) -> np.ndarray:
-        dist = np.zeros((k1 - k0, batch.layout.n_disturbances, batch.n_members))
-        running = batch.running
+        nonlocal buffer
+        if buffer.shape[0] < k1 - k0:
+            buffer = np.zeros((k1 - k0, *buffer.shape[1:]))
+        dist, running = buffer[: k1 - k0], batch.running
         for members, sampler in samplers:
-            if running[members].any():
-                dist[:, :, members] = sampler.block(k0, k1)
+            dist[:, :, members] = sampler.block(k0, k1) if running[members].any() else 0.0
         if not running.all():
             dist[:, :, ~running] = 0.0
         return dist
