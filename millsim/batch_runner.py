@@ -18,7 +18,8 @@ from millsim.control.base import ControllerOptions
 from millsim.errors import ScenarioError
 from millsim.health import strip_break_reason
 from millsim.kpi_stream import BREAK_J, BREAK_T, BREAK_VALUE, KpiAccumulator
-from millsim.physics.trim import trim_mill
+from millsim.params import MillParams
+from millsim.physics.trim import OperatingPoint, trim_mill
 from millsim.runner import (
     BLOCK_PERIODS,
     DEFAULT_OPTIONS,
@@ -121,31 +122,28 @@ class TogetherRuns:
         first = requests[0].scenario
         members, tables, options = [], [], []
         designs: dict[tuple, list] = {}  # runs that share a mill and a controller set share its designs
+        mills: dict[tuple, tuple[MillParams, OperatingPoint]] = {}  # params are never changed in place
         shared: dict[tuple, DisturbanceTable] = {}
         for r in requests:
-            p = build_mill(r.scenario, r.schedule)
+            where = (schedule_hash(r.schedule), r.scenario.looper)  # what build_mill builds from
+            if where not in mills:
+                p = build_mill(r.scenario, r.schedule)
+                mills[where] = p, trim_mill(p)
+            p, op = mills[where]
             check_events(r.scenario, p)
             options.append(scenario_options(r.scenario, r.options))
             # runs of one scenario on one mill with one seed (under different controllers) have the same
             # disturbances: one table, which the batch samples once for all of them (_stacked)
-            noise = (id(r.scenario), schedule_hash(r.schedule), r.scenario.looper, r.seed)
+            noise = (id(r.scenario), *where, r.seed)
             if noise not in shared:
-                shared[noise] = DisturbanceTable(r.scenario, p, trim_mill(p), r.seed)
+                shared[noise] = DisturbanceTable(r.scenario, p, op, r.seed)
             tables.append(shared[noise])
             cascade = r.scenario.speed_cascade  # a plant-wide design models the cascade when the run has it
-            key = (
-                schedule_hash(r.schedule),
-                r.scenario.looper,
-                r.controller_set.model_dump_json(),
-                options[-1],
-                cascade,
-            )
+            key = (*where, r.controller_set.model_dump_json(), options[-1], cascade)
             if key not in designs:
                 designs[key] = design_loopers(p, r.controller_set, options[-1], cascade)
-            controllers = designs[key]
-            members.append(
-                BatchMember(p, controllers, tables[-1], r.scenario.speed_cascade, r.scenario.control_delay_periods)
-            )
+            delay = r.scenario.control_delay_periods
+            members.append(BatchMember(p, designs[key], tables[-1], cascade, delay, trim=op))
         batch = BatchSimulation(
             members, period_s=first.control_period_s, substeps=first.substeps, record_every=first.record_every
         )
