@@ -188,23 +188,36 @@ def run_together(requests: Sequence[RunRequest]) -> list[SimResult]:
 
 
 @dataclass(frozen=True)
+class TraceSamples:
+    """Every ``stride``-th recorded sample of a run's looper angles and tensions and their references, SI (the
+    samples ``SimResult.t_s[::stride]``, ``theta_rad[::stride]`` ... of its result)."""
+
+    t_s: np.ndarray
+    theta_rad: np.ndarray
+    sigma_pa: np.ndarray
+    theta_ref_rad: np.ndarray
+    sigma_ref_pa: np.ndarray
+    looper_numbers: tuple[int, ...]
+
+
+@dataclass(frozen=True)
 class FoldedRun:
     """A run of ``fold_together``: the engine's ``status`` (ok, slack, diverged) and ``message``, its KPIs as
     ``KpiAccumulator`` folds them (``run_kpis``' figures, to rounding), its first strip break (its one line, "" if
-    none) and, where it was kept, its ``SimResult``."""
+    none) and, where they were kept, its traces."""
 
     status: str
     message: str
     kpis: dict
     strip_break: str
-    result: SimResult | None
+    traces: TraceSamples | None
     engine_s: float
 
 
-def fold_together(requests: Sequence[RunRequest], keep_results: Sequence[bool]) -> list[FoldedRun]:
+def fold_together(requests: Sequence[RunRequest], keep_traces: Sequence[bool], trace_points: int) -> list[FoldedRun]:
     """The requests of ``run_together`` on one BatchSimulation, each reduced to its KPIs and health as the blocks
-    arrive; the ``SimResult`` of the runs with ``keep_results[b]`` and of every run that stopped or broke its strip
-    (what a report draws), assembled from the records only for them."""
+    arrive; the traces, at most ``trace_points`` samples, of the runs with ``keep_traces[b]`` and of every run that
+    stopped or broke its strip (what a report draws), taken from the records only for them."""
     runs = TogetherRuns.of(requests)
     batch = runs.batch
     folds = _KpiFolds(runs, [r.scenario.window_start_s() for r in requests])
@@ -212,9 +225,9 @@ def fold_together(requests: Sequence[RunRequest], keep_results: Sequence[bool]) 
 
     def on_advance(k0: int, dist: np.ndarray, lanes: LaneBlock) -> None:
         folds.add(k0, dist, lanes)
-        records.add(k0, dist, lanes)
+        records.add(lanes)
 
-    logs = runs.drive(on_advance, lambda b: folds.references_changed())
+    runs.drive(on_advance, lambda b: folds.references_changed())
     share = batch.engine_s / batch.n_members
     out = []
     for b, sim in enumerate(batch.members):
@@ -222,10 +235,9 @@ def fold_together(requests: Sequence[RunRequest], keep_results: Sequence[bool]) 
         message = "" if status == "ok" else f"{status} at t = {sim.t_s:.3f} s"  # as assemble_result says it
         acc = folds.of(b)
         broke = _strip_break(acc, b)
-        result = None
-        if keep_results[b] or status != "ok" or broke:
-            result = replace(assemble_result(sim, *records.member(b), logs[b]), engine_s=share)
-        out.append(FoldedRun(status, message, acc.kpis(b), broke, result, share))
+        wanted = keep_traces[b] or status != "ok" or broke
+        traces = records.traces(b, trace_points, sim) if wanted else None
+        out.append(FoldedRun(status, message, acc.kpis(b), broke, traces, share))
     return out
 
 
@@ -266,30 +278,36 @@ def _strip_break(acc: KpiAccumulator, b: int) -> str:
 
 
 class _Records:
-    """Every advance's records as the engine wrote them (the buffer is fresh each advance), the disturbances at
-    the recorded periods and the members' references during it: what assembles a member's ``SimResult`` later,
-    for the few members whose traces are wanted, without cutting a Block per member and advance."""
+    """Every advance's records as the engine wrote them (the buffer is fresh each advance) and the members'
+    references during it: what a member's traces are taken from once its run is over, for the few members whose
+    traces are wanted, without cutting a Block per member and advance."""
 
     def __init__(self, banks: list):
         self.banks = banks
-        self.advances: list[tuple[LaneBlock, np.ndarray, list[tuple[np.ndarray, ...]]]] = []
+        self.advances: list[tuple[LaneBlock, np.ndarray, np.ndarray]] = []
 
-    def add(self, k0: int, dist: np.ndarray, lanes: LaneBlock) -> None:
-        refs: list[tuple[np.ndarray, ...]] = [
-            (b.theta_ref.copy(), b.sigma_ref.copy(), b.speed_ff.copy(), b.torque_ff.copy()) for b in self.banks
-        ]
-        self.advances.append((lanes, dist[lanes.k - k0], refs))
+    def add(self, lanes: LaneBlock) -> None:
+        theta_refs = np.array([b.theta_ref for b in self.banks])
+        self.advances.append((lanes, theta_refs, np.array([b.sigma_ref for b in self.banks])))
 
-    def member(self, b: int) -> tuple[list[Block], list[np.ndarray]]:
-        """Member ``b``'s Blocks and the disturbances at their samples, as ``run_together`` keeps them."""
-        blocks, dists = [], []
-        for lanes, dist, refs in self.advances:
-            ks = lanes.member_periods(b)
-            x, u, u0, u1, s = (v[b % lanes.width] for v in lanes.member_views(b))
-            held = (np.broadcast_to(a, (ks.size, a.size)) for a in refs[b])  # the values held during the block
-            blocks.append(Block(ks, x, u, u0, u1, s, *held))
-            dists.append(dist[: ks.size, :, b])
-        return blocks, dists
+    def traces(self, b: int, points: int, sim) -> TraceSamples:
+        """Member ``b``'s samples ``0, stride, 2 stride, ...``, at most ``points`` of them (as
+        ``services.regress.worker.decimated_traces`` takes them from its ``SimResult``)."""
+        lay = sim.layout
+        stride = max(1, math.ceil(sum(int(lanes.counts[b]) for lanes, _, _ in self.advances) / points))
+        parts: list[list[np.ndarray]] = [[], [], [], [], []]
+        seen = 0  # samples of the advances before
+        for lanes, theta_refs, sigma_refs in self.advances:
+            count = int(lanes.counts[b])
+            picked = np.arange((-seen) % stride, count, stride)
+            seen += count
+            x = lanes.member_views(b)[0][b % lanes.width][picked]
+            for part, a in zip(parts, (lanes.k[picked] * sim.period_s, x[:, lay.theta], x[:, lay.sigma])):
+                part.append(a)
+            parts[3].append(np.broadcast_to(theta_refs[b], (picked.size, theta_refs.shape[1])))
+            parts[4].append(np.broadcast_to(sigma_refs[b], (picked.size, sigma_refs.shape[1])))
+        t, theta, sigma, theta_ref, sigma_ref = (np.concatenate(part) for part in parts)
+        return TraceSamples(t, theta, sigma, theta_ref, sigma_ref, sim.params.looper_numbers)
 
 
 def _stacked(tables: Sequence[DisturbanceTable], batch: BatchSimulation) -> Disturbances:

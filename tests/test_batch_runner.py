@@ -78,12 +78,12 @@ def test_runs_that_cannot_share_a_batch_are_refused():
         run_together([requests[0], RunRequest(other, requests[0].schedule, requests[0].controller_set, 0)])
 
 
-def test_folded_runs_have_the_kpis_and_results_of_their_runs_alone():
+def test_folded_runs_have_the_kpis_and_traces_of_their_runs_alone():
     """Members of different KPI windows and lengths in one batch: each gets ``run_kpis``' figures (to rounding) and,
-    where asked for, the result it has alone, bit for bit."""
+    where asked for, every stride-th sample of the result it has alone, bit for bit."""
     requests = _requests()
     keep = [True, False, True, False, False]
-    folded = fold_together(requests, keep)
+    folded = fold_together(requests, keep, 100)
     for r, got, kept in zip(requests, folded, keep):
         want = run_scenario(r.scenario, r.schedule, r.controller_set, r.seed, r.options)
         expected = run_kpis(want, r.scenario.window_start_s())
@@ -93,10 +93,12 @@ def test_folded_runs_have_the_kpis_and_results_of_their_runs_alone():
                     mine = got.kpis[group][key][name]
                     assert (mine is value is None) or mine == pytest.approx(value, rel=1e-12, abs=1e-15), name
         assert (got.status, got.message, got.strip_break) == ("ok", "", "")
-        assert (got.result is not None) == kept
+        assert (got.traces is not None) == kept
         if kept:
-            np.testing.assert_array_equal(got.result.sigma_pa, want.sigma_pa)
-            np.testing.assert_array_equal(got.result.theta_ref_rad, want.theta_ref_rad)
+            stride = -(-want.t_s.size // 100)
+            assert stride > 1 and got.traces.t_s.size <= 100
+            for name in ("t_s", "theta_rad", "sigma_pa", "theta_ref_rad", "sigma_ref_pa"):
+                np.testing.assert_array_equal(getattr(got.traces, name), getattr(want, name)[::stride], err_msg=name)
 
 
 def test_a_folded_run_that_breaks_its_strip_says_so_as_the_regression_did():
@@ -109,8 +111,8 @@ def test_a_folded_run_that_breaks_its_strip_says_so_as_the_regression_did():
         {**doc, "name": "holds", "disturbances": [{**pull, "signal": {"kind": "constant", "value": -0.4}}]}
     )
     requests = [RunRequest(s, schedule, s.controller_sets()[0], 0) for s in (tears, holds)]
-    broke, held = fold_together(requests, [False, False])
+    broke, held = fold_together(requests, [False, False], 100)
     alone = run_scenario(tears, schedule, tears.controller_sets()[0], 0)
     p = build_mill(tears, schedule)
     assert ("strip-break", broke.strip_break) == run_health(alone, strip_break_tension_pa(p))
-    assert broke.result is not None and held.result is None and held.strip_break == ""
+    assert broke.traces is not None and held.traces is None and held.strip_break == ""

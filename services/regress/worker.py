@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from millsim.batch_runner import FoldedRun, RunRequest, fold_together
+from millsim.batch_runner import FoldedRun, RunRequest, TraceSamples, fold_together
 from millsim.control.base import ControllerOptions
 from millsim.errors import MillsimError
 from millsim.health import strip_break_reason, strip_break_tension_pa
@@ -89,7 +89,9 @@ def run_cases(cases: list) -> list[CaseResult]:
         RunRequest(c.scenario, c.schedule, c.controller_set, c.seed, c.options) for c in (cases[i] for i in runnable)
     ]
     try:
-        together = fold_together(requests, [cases[i].keep_traces for i in runnable]) if requests else []
+        together = (
+            fold_together(requests, [cases[i].keep_traces for i in runnable], MAX_TRACE_POINTS) if requests else []
+        )
     except Exception as exc:  # noqa: BLE001 - a batch that cannot start: every case fails with the reason
         return [results.get(i) or _crashed(c, exc, 0.0) for i, c in enumerate(cases)]
     share = (time.perf_counter() - t0) / max(1, len(requests))  # the batch's wall time, shared by its cases
@@ -109,8 +111,8 @@ def judged_folded(case, run: FoldedRun, wall_s: float) -> CaseResult:
         if status == "ok":
             kpis = run.kpis
             status, reason = kpi_health(kpis)
-        if run.result is not None and (case.keep_traces or status != "ok"):
-            traces = decimated_traces(run.result)
+        if run.traces is not None and (case.keep_traces or status != "ok"):
+            traces = report_traces(run.traces)
     except Exception as exc:  # noqa: BLE001 - as run_case
         reason = crash_reason(exc)
     return CaseResult(
@@ -222,12 +224,26 @@ def _flow_stress_limits_pa(case) -> np.ndarray:
 
 def decimated_traces(r: SimResult) -> Traces:
     stride = max(1, math.ceil(r.t_s.size / MAX_TRACE_POINTS))
-    pick = lambda a, scale: (a[::stride] / scale).astype(np.float32)
+    return report_traces(
+        TraceSamples(
+            r.t_s[::stride],
+            r.theta_rad[::stride],
+            r.sigma_pa[::stride],
+            r.theta_ref_rad[::stride],
+            r.sigma_ref_pa[::stride],
+            tuple(r.looper_numbers),
+        )
+    )
+
+
+def report_traces(samples: TraceSamples) -> Traces:
+    """Samples in the report's units (deg, MPa), as float32: the figures need no more."""
+    pick = lambda a, scale: (a / scale).astype(np.float32)
     return Traces(
-        r.t_s[::stride].astype(np.float32),
-        pick(r.theta_rad, DEG),
-        pick(r.sigma_pa, MPA),
-        pick(r.theta_ref_rad, DEG),
-        pick(r.sigma_ref_pa, MPA),
-        tuple(r.looper_numbers),
+        samples.t_s.astype(np.float32),
+        pick(samples.theta_rad, DEG),
+        pick(samples.sigma_pa, MPA),
+        pick(samples.theta_ref_rad, DEG),
+        pick(samples.sigma_ref_pa, MPA),
+        tuple(samples.looper_numbers),
     )
