@@ -5,7 +5,9 @@ and hand back futures with ``result()``; ``wait_any`` blocks until at least one 
 any physics.
 """
 
+import importlib
 import os
+from collections.abc import Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, wait
 
 from millsim.errors import MillsimError
@@ -15,13 +17,14 @@ DASK_CONNECT_TIMEOUT_S = 10
 
 
 class LocalPool:
-    """A process pool over the local cores (spawned, so no thread of the parent is inherited)."""
+    """A process pool over the local cores (spawned, so no thread of the parent is inherited). Each worker imports
+    the modules ``preload`` names as it starts (see ``_start_worker``)."""
 
-    def __init__(self, workers: int | None = None):
+    def __init__(self, workers: int | None = None, preload: Sequence[str] = ()):
         if workers is not None and workers < 1:
             raise MillsimError(f"workers: {workers} must be at least 1")
         self.workers = workers or os.cpu_count() or 1
-        self._pool = spawn_pool(self.workers, initializer=exit_without_teardown)
+        self._pool = spawn_pool(self.workers, initializer=_start_worker, initargs=(tuple(preload),))
 
     def describe(self) -> str:
         return f"local process pool, {self.workers} worker{'s' if self.workers != 1 else ''}"
@@ -40,6 +43,15 @@ class LocalPool:
 
     def __exit__(self, *exc):
         self.close()
+
+
+def _start_worker(modules: tuple[str, ...]) -> None:
+    """A pool worker's start: it will exit without teardown, and it imports ``modules`` now, while the parent is
+    still loading what it will submit. A task's function is imported when the first task arrives, and the
+    regression's worker module takes half a second to import: its first tasks waited that long on both cores."""
+    exit_without_teardown()
+    for name in modules:
+        importlib.import_module(name)
 
 
 class DaskCluster:
@@ -125,6 +137,7 @@ class InProcess:
         self.close()
 
 
-def open_executor(dask_address: str | None, workers: int | None):
-    """``--dask`` picks a cluster; otherwise the embedded pool with ``--workers`` processes (default: all cores)."""
-    return DaskCluster(dask_address) if dask_address else LocalPool(workers)
+def open_executor(dask_address: str | None, workers: int | None, preload: Sequence[str] = ()):
+    """``--dask`` picks a cluster; otherwise the embedded pool with ``--workers`` processes (default: all cores),
+    which import ``preload`` as they start (a cluster's workers are running already)."""
+    return DaskCluster(dask_address) if dask_address else LocalPool(workers, preload)

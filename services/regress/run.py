@@ -42,8 +42,9 @@ def regress(args: argparse.Namespace, executor=None) -> int:
     console = Console(stderr=True)
     timing = {}
     t0 = time.perf_counter()
-    # the pool's processes start first: they import for most of a second, while this one loads the suite
-    with nullcontext(executor) if executor else open_executor(args.dask, args.workers) as runner:
+    # the pool's processes start first: they import the worker for most of a second, while this one loads the suite
+    preload = ("services.regress.worker",)
+    with nullcontext(executor) if executor else open_executor(args.dask, args.workers, preload) as runner:
         t_load = time.perf_counter()
         entries = load_suite(args.dirs)
         if not entries:
