@@ -316,13 +316,13 @@ def _stacked(tables: Sequence[DisturbanceTable], batch: BatchSimulation) -> Dist
     they keep.
 
     Members of one scenario are sampled together (``DisturbanceBatch``: the values their own tables give, to the
-    bit, for a fraction of the cost), and members that share a table (one seed under several controllers) have
-    it sampled once; a batch's members may run different scenarios, so one sampler per scenario."""
+    bit, for a fraction of the cost), and a table that members share (one seed under several controllers) is
+    sampled once for them; a batch's members may run different scenarios, so one sampler per scenario."""
     samplers = []
     for members in _by_scenario(tables):
         distinct = list({id(tables[b]): tables[b] for b in members}.values())
-        lanes = [next(i for i, t in enumerate(distinct) if t is tables[b]) for b in members]
-        samplers.append((_index(members), DisturbanceBatch(distinct, lanes)))
+        lanes = np.array([next(i for i, t in enumerate(distinct) if t is tables[b]) for b in members])
+        samplers.append((_index(members), DisturbanceBatch(distinct), lanes))
 
     # one buffer for every block: a block is megabytes, and memory that is fresh each time (a pool worker's malloc
     # maps every large block anew) is faulted in page by page; nothing keeps a block past its advance
@@ -333,8 +333,13 @@ def _stacked(tables: Sequence[DisturbanceTable], batch: BatchSimulation) -> Dist
         if buffer.shape[0] < k1 - k0:
             buffer = np.zeros((k1 - k0, *buffer.shape[1:]))
         dist, running = buffer[: k1 - k0], batch.running
-        for members, sampler in samplers:
-            dist[:, :, members] = sampler.block(k0, k1) if running[members].any() else 0.0
+        for members, sampler, lanes in samplers:
+            if not running[members].any():
+                dist[:, :, members] = 0.0
+            elif isinstance(members, slice):  # each distinct table sampled once, copied to the lanes that share it
+                np.take(sampler.block(k0, k1), lanes, axis=2, out=dist[:, :, members], mode="clip")
+            else:  # a fancy index is a copy, not a place to write to
+                dist[:, :, members] = sampler.block(k0, k1)[:, :, lanes]
         if not running.all():
             dist[:, :, ~running] = 0.0
         return dist

@@ -80,8 +80,9 @@ def test_runs_that_cannot_share_a_batch_are_refused():
 
 def test_folded_runs_have_the_kpis_and_traces_of_their_runs_alone():
     """Members of different KPI windows and lengths in one batch: each gets ``run_kpis``' figures (to rounding) and,
-    where asked for, every stride-th sample of the result it has alone, bit for bit."""
-    requests = _requests()
+    where asked for, every stride-th sample of the result it has alone, bit for bit. The runs of one scenario are
+    not side by side (their disturbances are gathered from one sampler into scattered lanes)."""
+    requests = [_requests()[i] for i in (0, 3, 1, 4, 2)]
     keep = [True, False, True, False, False]
     folded = fold_together(requests, keep, 100)
     for r, got, kept in zip(requests, folded, keep):
