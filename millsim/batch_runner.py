@@ -334,17 +334,20 @@ def _stacked(tables: Sequence[DisturbanceTable], batch: BatchSimulation) -> Dist
             buffer = np.zeros((k1 - k0, *buffer.shape[1:]))
         dist, running = buffer[: k1 - k0], batch.running
         for members, sampler, lanes in samplers:
-            if not running[members].any():
-                dist[:, :, members] = 0.0
-            elif isinstance(members, slice):  # each distinct table sampled once, copied to the lanes that share it
-                np.take(sampler.block(k0, k1), lanes, axis=2, out=dist[:, :, members], mode="clip")
-            else:  # a fancy index is a copy, not a place to write to
-                dist[:, :, members] = sampler.block(k0, k1)[:, :, lanes]
+            dist[:, :, members] = _spread(sampler.block(k0, k1), lanes) if running[members].any() else 0.0
         if not running.all():
             dist[:, :, ~running] = 0.0
         return dist
 
     return block
+
+
+def _spread(sampled: np.ndarray, lanes: np.ndarray) -> np.ndarray:
+    """The distinct tables' ``sampled`` disturbances for every lane (``lanes[i]``: the table of lane ``i``); one
+    table or one a lane need no gathered copy (numpy broadcasts the one, the other is already in place)."""
+    if sampled.shape[2] == 1 or sampled.shape[2] == lanes.size:  # lanes then are all 0, or 0, 1, 2, ...
+        return sampled
+    return sampled[:, :, lanes]
 
 
 def _by_scenario(tables: Sequence[DisturbanceTable]) -> list[list[int]]:
