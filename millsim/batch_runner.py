@@ -5,7 +5,9 @@ simulation: up to each event in blocks of ``BLOCK_PERIODS``, the event applied t
 to, a member that stopped (slack, diverged) hearing of no further event. ``run_together`` runs several
 ``RunRequest`` s that way and gives each its ``SimResult``, the one ``run_scenario`` gives it alone: a
 member's trajectory in a batch is its trajectory alone (``tests/sim/test_batch.py``), and block boundaries
-change nothing (``tests/test_batch_runner.py`` compares the KPIs).
+change nothing (``tests/test_batch_runner.py`` compares the KPIs). ``fold_together`` runs them the same way but
+keeps no result: each run's KPIs and strip break are folded as the blocks arrive (``millsim.kpi_stream``), and
+traces are taken from the records only for the runs that want them (what the nightly regression needs).
 """
 
 import math
