@@ -5,9 +5,12 @@ simulation: up to each event in blocks of ``BLOCK_PERIODS``, the event applied t
 to, a member that stopped (slack, diverged) hearing of no further event. ``run_together`` runs several
 ``RunRequest`` s that way and gives each its ``SimResult``, the one ``run_scenario`` gives it alone: a
 member's trajectory in a batch is its trajectory alone (``tests/sim/test_batch.py``), and block boundaries
-change nothing (``tests/test_batch_runner.py`` compares the KPIs).
+change nothing (``tests/test_batch_runner.py`` compares the KPIs). ``fold_together`` runs them the same way but
+keeps no result: each run's KPIs and strip break are folded as the blocks arrive (``millsim.kpi_stream``), and
+traces are taken from the records only for the runs that want them (what the nightly regression needs).
 """
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 
@@ -15,7 +18,10 @@ import numpy as np
 
 from millsim.control.base import ControllerOptions
 from millsim.errors import ScenarioError
-from millsim.physics.trim import trim_mill
+from millsim.health import strip_break_reason
+from millsim.kpi_stream import BREAK_J, BREAK_T, BREAK_VALUE, KpiAccumulator
+from millsim.params import MillParams
+from millsim.physics.trim import OperatingPoint, trim_mill
 from millsim.runner import (
     BLOCK_PERIODS,
     DEFAULT_OPTIONS,
@@ -29,10 +35,10 @@ from millsim.runner import (
 )
 from millsim.scenario import ControllerSet, Event, Scenario
 from millsim.schedule import Schedule, schedule_hash
-from millsim.signals import DisturbanceTable
+from millsim.signals import DisturbanceBatch, DisturbanceTable
 from millsim.sim import kernel
 from millsim.sim.batch import BatchMember, BatchSimulation, LaneBlock
-from millsim.sim.engine import Block, member_block
+from millsim.sim.engine import STATUS_NAMES, Block, member_block
 from millsim.sim.result import SimResult
 
 Disturbances = Callable[[int, int], np.ndarray]  # (k0, k1) -> (k1 - k0, n_disturbances, n_members), SI
@@ -118,25 +124,28 @@ class TogetherRuns:
         first = requests[0].scenario
         members, tables, options = [], [], []
         designs: dict[tuple, list] = {}  # runs that share a mill and a controller set share its designs
+        mills: dict[tuple, tuple[MillParams, OperatingPoint]] = {}  # params are never changed in place
+        shared: dict[tuple, DisturbanceTable] = {}
         for r in requests:
-            p = build_mill(r.scenario, r.schedule)
+            where = (schedule_hash(r.schedule), r.scenario.looper)  # what build_mill builds from
+            if where not in mills:
+                p = build_mill(r.scenario, r.schedule)
+                mills[where] = p, trim_mill(p)
+            p, op = mills[where]
             check_events(r.scenario, p)
             options.append(scenario_options(r.scenario, r.options))
-            tables.append(DisturbanceTable(r.scenario, p, trim_mill(p), r.seed))
+            # runs of one scenario on one mill with one seed (under different controllers) have the same
+            # disturbances: one table, which the batch samples once for all of them (_stacked)
+            noise = (id(r.scenario), *where, r.seed)
+            if noise not in shared:
+                shared[noise] = DisturbanceTable(r.scenario, p, op, r.seed)
+            tables.append(shared[noise])
             cascade = r.scenario.speed_cascade  # a plant-wide design models the cascade when the run has it
-            key = (
-                schedule_hash(r.schedule),
-                r.scenario.looper,
-                r.controller_set.model_dump_json(),
-                options[-1],
-                cascade,
-            )
+            key = (*where, r.controller_set.model_dump_json(), options[-1], cascade)
             if key not in designs:
                 designs[key] = design_loopers(p, r.controller_set, options[-1], cascade)
-            controllers = designs[key]
-            members.append(
-                BatchMember(p, controllers, tables[-1], r.scenario.speed_cascade, r.scenario.control_delay_periods)
-            )
+            delay = r.scenario.control_delay_periods
+            members.append(BatchMember(p, designs[key], tables[-1], cascade, delay, trim=op))
         batch = BatchSimulation(
             members, period_s=first.control_period_s, substeps=first.substeps, record_every=first.record_every
         )
@@ -180,15 +189,184 @@ def run_together(requests: Sequence[RunRequest]) -> list[SimResult]:
     ]
 
 
+@dataclass(frozen=True)
+class TraceSamples:
+    """Every ``stride``-th recorded sample of a run's looper angles and tensions and their references, SI (the
+    samples ``SimResult.t_s[::stride]``, ``theta_rad[::stride]`` ... of its result)."""
+
+    t_s: np.ndarray
+    theta_rad: np.ndarray
+    sigma_pa: np.ndarray
+    theta_ref_rad: np.ndarray
+    sigma_ref_pa: np.ndarray
+    looper_numbers: tuple[int, ...]
+
+
+@dataclass(frozen=True)
+class FoldedRun:
+    """A run of ``fold_together``: the engine's ``status`` (ok, slack, diverged) and ``message``, its KPIs as
+    ``KpiAccumulator`` folds them (``run_kpis``' figures, to rounding), its first strip break (its one line, "" if
+    none) and, where they were kept, its traces."""
+
+    status: str
+    message: str
+    kpis: dict
+    strip_break: str
+    traces: TraceSamples | None
+    engine_s: float
+
+
+def fold_together(requests: Sequence[RunRequest], keep_traces: Sequence[bool], trace_points: int) -> list[FoldedRun]:
+    """The requests of ``run_together`` on one BatchSimulation, each reduced to its KPIs and health as the blocks
+    arrive; the traces, at most ``trace_points`` samples, of the runs with ``keep_traces[b]`` and of every run that
+    stopped or broke its strip (what a report draws), taken from the records only for them."""
+    runs = TogetherRuns.of(requests)
+    batch = runs.batch
+    folds = _KpiFolds(runs, [r.scenario.window_start_s() for r in requests])
+    records = _Records([sim.bank for sim in batch.members])
+
+    def on_advance(k0: int, dist: np.ndarray, lanes: LaneBlock) -> None:
+        folds.add(k0, dist, lanes)
+        records.add(lanes)
+
+    runs.drive(on_advance, lambda b: folds.references_changed())
+    share = batch.engine_s / batch.n_members
+    out = []
+    for b, sim in enumerate(batch.members):
+        status = STATUS_NAMES[sim.status]
+        message = "" if status == "ok" else f"{status} at t = {sim.t_s:.3f} s"  # as assemble_result says it
+        acc = folds.of(b)
+        broke = _strip_break(acc, b)
+        wanted = keep_traces[b] or status != "ok" or broke
+        traces = records.traces(b, trace_points, sim) if wanted else None
+        out.append(FoldedRun(status, message, acc.kpis(b), broke, traces, share))
+    return out
+
+
+class _KpiFolds:
+    """A ``KpiAccumulator`` per KPI window and run length among the members: an accumulator counts one window's
+    samples for all its members, and the cases of a batch may run scenarios of different windows and lengths.
+    Each folds every member's lanes (the fold is compiled and cheap) until its members' runs end, and answers
+    only for its own members."""
+
+    def __init__(self, runs: TogetherRuns, window_starts: list[float]):
+        params = [sim.params for sim in runs.batch.members]
+        self.period_s = runs.batch.period_s
+        self.banks = [sim.bank for sim in runs.batch.members]
+        self.keys = list(zip(window_starts, runs.n_totals))
+        self.accs = {key: KpiAccumulator(params, key[0]) for key in dict.fromkeys(self.keys)}
+
+    def add(self, k0: int, dist: np.ndarray, lanes: LaneBlock) -> None:
+        for (_, n_total), acc in self.accs.items():
+            if k0 < n_total:  # a block never straddles a member's end (drive_batch stops there)
+                acc.add(lanes, dist, k0, self.period_s, self.banks)
+
+    def references_changed(self) -> None:
+        for acc in self.accs.values():
+            acc.references_changed()
+
+    def of(self, b: int) -> KpiAccumulator:
+        return self.accs[self.keys[b]]
+
+
+def _strip_break(acc: KpiAccumulator, b: int) -> str:
+    """Member ``b``'s first strip break as ``acc`` noted it, or "". Only the strip break: the regression has always
+    judged a looper's angle by its KPIs, not by its range (``KpiAccumulator.failure`` also reports that)."""
+    t = acc.health[BREAK_T, b]
+    if math.isnan(t):
+        return ""
+    j = int(acc.health[BREAK_J, b])
+    return strip_break_reason(acc.looper_numbers[j], acc.health[BREAK_VALUE, b], t, acc.limits[0, j, b])
+
+
+class _Records:
+    """Every advance's records as the engine wrote them (the buffer is fresh each advance) and the members'
+    references during it: what a member's traces are taken from once its run is over, for the few members whose
+    traces are wanted, without cutting a Block per member and advance."""
+
+    def __init__(self, banks: list):
+        self.banks = banks
+        self.advances: list[tuple[LaneBlock, np.ndarray, np.ndarray]] = []
+
+    def add(self, lanes: LaneBlock) -> None:
+        theta_refs = np.array([b.theta_ref for b in self.banks])
+        self.advances.append((lanes, theta_refs, np.array([b.sigma_ref for b in self.banks])))
+
+    def traces(self, b: int, points: int, sim) -> TraceSamples:
+        """Member ``b``'s samples ``0, stride, 2 stride, ...``, at most ``points`` of them (as
+        ``services.regress.worker.decimated_traces`` takes them from its ``SimResult``)."""
+        lay = sim.layout
+        stride = max(1, math.ceil(sum(int(lanes.counts[b]) for lanes, _, _ in self.advances) / points))
+        parts: list[list[np.ndarray]] = [[], [], [], [], []]
+        seen = 0  # samples of the advances before
+        for lanes, theta_refs, sigma_refs in self.advances:
+            count = int(lanes.counts[b])
+            picked = np.arange((-seen) % stride, count, stride)
+            seen += count
+            x = lanes.member_views(b)[0][b % lanes.width][picked]
+            for part, a in zip(parts, (lanes.k[picked] * sim.period_s, x[:, lay.theta], x[:, lay.sigma])):
+                part.append(a)
+            parts[3].append(np.broadcast_to(theta_refs[b], (picked.size, theta_refs.shape[1])))
+            parts[4].append(np.broadcast_to(sigma_refs[b], (picked.size, sigma_refs.shape[1])))
+        t, theta, sigma, theta_ref, sigma_ref = (np.concatenate(part) for part in parts)
+        return TraceSamples(t, theta, sigma, theta_ref, sigma_ref, sim.params.looper_numbers)
+
+
 def _stacked(tables: Sequence[DisturbanceTable], batch: BatchSimulation) -> Disturbances:
-    """The members' disturbances side by side; a member that stopped or finished gets zeros (it does not move)."""
+    """The members' disturbances side by side; a member that stopped or finished gets zeros (it does not move).
+    Each block is the same memory, written over by the next: its consumers (the engine, ``on_advance``) copy what
+    they keep.
+
+    Members of one scenario are sampled together (``DisturbanceBatch``: the values their own tables give, to the
+    bit, for a fraction of the cost), and a table that members share (one seed under several controllers) is
+    sampled once for them; a batch's members may run different scenarios, so one sampler per scenario."""
+    samplers = []
+    for members in _by_scenario(tables):
+        distinct = list({id(tables[b]): tables[b] for b in members}.values())
+        lanes = np.array([next(i for i, t in enumerate(distinct) if t is tables[b]) for b in members])
+        samplers.append((_index(members), DisturbanceBatch(distinct), lanes))
+
+    # one buffer for every block: a block is megabytes, and memory that is fresh each time (a pool worker's malloc
+    # maps every large block anew) is faulted in page by page; nothing keeps a block past its advance
+    buffer = np.zeros((0, batch.layout.n_disturbances, batch.n_members))
 
     def block(k0: int, k1: int) -> np.ndarray:
-        dist = np.zeros((k1 - k0, batch.layout.n_disturbances, batch.n_members))
-        running = batch.running
-        for b, table in enumerate(tables):
-            if running[b]:
-                dist[:, :, b] = table.block(k0, k1)
+        nonlocal buffer
+        if buffer.shape[0] < k1 - k0:
+            buffer = np.zeros((k1 - k0, *buffer.shape[1:]))
+        dist, running = buffer[: k1 - k0], batch.running
+        for members, sampler, lanes in samplers:
+            dist[:, :, members] = _spread(sampler.block(k0, k1), lanes) if running[members].any() else 0.0
+        if not running.all():
+            dist[:, :, ~running] = 0.0
         return dist
 
     return block
+
+
+def _spread(sampled: np.ndarray, lanes: np.ndarray) -> np.ndarray:
+    """The distinct tables' ``sampled`` disturbances for every lane (``lanes[i]``: the table of lane ``i``); one
+    table or one a lane need no gathered copy (numpy broadcasts the one, the other is already in place)."""
+    if sampled.shape[2] == 1 or sampled.shape[2] == lanes.size:  # lanes then are all 0, or 0, 1, 2, ...
+        return sampled
+    return sampled[:, :, lanes]
+
+
+def _by_scenario(tables: Sequence[DisturbanceTable]) -> list[list[int]]:
+    """The indices of ``tables`` grouped by their scenario and mill layout, in order of first appearance."""
+    groups: list[list[int]] = []
+    for b, table in enumerate(tables):
+        same = (g for g in groups if tables[g[0]].scenario == table.scenario and tables[g[0]].layout == table.layout)
+        group = next(same, None)
+        if group is None:
+            groups.append([b])
+        else:
+            group.append(b)
+    return groups
+
+
+def _index(members: list[int]) -> slice | np.ndarray:
+    """``members`` as a slice where they are consecutive (the cases of a scenario are), which numpy assigns faster."""
+    if members == list(range(members[0], members[-1] + 1)):
+        return slice(members[0], members[-1] + 1)
+    return np.array(members)
