@@ -2,17 +2,18 @@
 (its first seed), the references dashed and the events dotted.
 
 Drawn by the process that writes the report, as each scenario's last case comes back: a few polylines of
-decimated traces cost milliseconds, where a matplotlib figure cost 0.5-1 s (22 of them took longer than
-the runs). The SVG scales with the page and needs no image decoding.
+decimated traces (``services.svg_draw``) cost milliseconds, where a matplotlib figure cost 0.5-1 s (22 of them
+took longer than the runs). The SVG scales with the page and needs no image decoding.
 """
 
 from xml.sax.saxutils import escape
 
 import numpy as np
 
+from services import svg_draw
 from services.regress.results import CaseResult
 
-COLOURS = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b")
+COLOURS = svg_draw.COLOURS[:6]  # a seventh controller set takes the first colour again, as it always has
 PANEL_W, PANEL_H = 470, 84  # px of one panel's plotting area
 LEFT, GAP, TOP, BOTTOM = 64, 26, 22, 28  # margins around the panels
 POINTS = 300  # per trace, at most
@@ -80,8 +81,8 @@ def _panel(x0, y0, traces, reference, t_max, event_times_s, label, last_row) -> 
         )
     for k, (v, t) in enumerate(traces):
         width = max(0.7, 1.8 - 0.5 * k)  # later sets thinner, so identical traces stay visible
-        out.append(_polyline(sx(t), sy(v), COLOURS[k % len(COLOURS)], width))
-    out.append(_polyline(sx(reference[1]), sy(reference[0]), "#000", 0.7, dash="4 3"))
+        out.append(svg_draw.polyline(sx(t), sy(v), COLOURS[k % len(COLOURS)], width, points=POINTS))
+    out.append(svg_draw.polyline(sx(reference[1]), sy(reference[0]), "#000", 0.7, dash="4 3", points=POINTS))
     for frac in (0.0, 0.5, 1.0):  # three ticks: the ends and the middle of the range shown
         v = high - frac * (high - low)
         out.append(f'<text x="{x0 - 3}" y="{y0 + frac * PANEL_H + 3:.1f}" text-anchor="end">{v:.4g}</text>')
@@ -93,13 +94,3 @@ def _panel(x0, y0, traces, reference, t_max, event_times_s, label, last_row) -> 
             )
         out.append(f'<text x="{x0 + PANEL_W / 2}" y="{y0 + PANEL_H + 24}" text-anchor="middle">t [s]</text>')
     return "".join(out)
-
-
-def _polyline(x: np.ndarray, y: np.ndarray, colour: str, width: float, dash: str | None = None) -> str:
-    keep = np.isfinite(x) & np.isfinite(y)
-    x, y = x[keep], y[keep]
-    stride = max(1, -(-x.size // POINTS))
-    # Python floats (the same values) format several times faster than numpy scalars
-    points = " ".join(f"{a:.1f},{b:.1f}" for a, b in zip(x[::stride].tolist(), y[::stride].tolist()))
-    dashed = f' stroke-dasharray="{dash}"' if dash else ""
-    return f'<polyline points="{points}" fill="none" stroke="{colour}" stroke-width="{width}"{dashed}/>'
