@@ -41,7 +41,13 @@ def tick_label(value: float) -> str:
 
 
 def nice_ticks(low: float, high: float, count: int) -> list[float]:
-    """At most ``count`` + 1 round values (1, 2, 2.5 or 5 times a power of ten apart) within [low, high]."""
+    """At most ``count`` + 1 round values (1, 2, 2.5 or 5 times a power of ten apart) within [low, high].
+
+    >>> nice_ticks(0.78, 1.22, 3)
+    [0.8, 1.0, 1.2]
+    >>> nice_ticks(-0.05, 1.05, 4)
+    [0.0, 0.5, 1.0]
+    """
     if not (np.isfinite(low) and np.isfinite(high)) or high <= low:
         return [float(low)] if np.isfinite(low) else []
     raw = (high - low) / max(1, count)
@@ -128,18 +134,26 @@ def _points(x: np.ndarray, y: np.ndarray, resolution_px: float) -> tuple[list[fl
     return grid[0].tolist(), grid[1].tolist()
 
 
-def dots(x, y, colour: str, diameter_px: float = 3.0, opacity: float = 1.0, resolution_px: float = 0.5) -> str:
-    """A dot per point, as one path of zero-length round-capped strokes (a dozen bytes a point); NaN skipped."""
+def _series(name: str | None) -> str:
+    return "" if name is None else f" data-series={quoteattr(name)}"
+
+
+def dots(x, y, colour: str, diameter_px=3.0, opacity=1.0, series: str | None = None, resolution_px=0.5) -> str:
+    """A dot per point, as one path of zero-length round-capped strokes (a dozen bytes a point), named
+    ``series`` (``data-series``); NaN skipped."""
     xs, ys = _points(np.asarray(x, dtype=float), np.asarray(y, dtype=float), resolution_px)
     if not xs:
         return ""
     d = "".join(f"M{a:.1f} {b:.1f}h0" for a, b in zip(xs, ys))
     faded = f' stroke-opacity="{opacity:g}"' if opacity < 1 else ""
-    return f'<path d="{d}" fill="none" stroke="{colour}" stroke-width="{diameter_px:g}" stroke-linecap="round"{faded}/>'
+    return (
+        f'<path d="{d}" fill="none" stroke="{colour}" stroke-width="{diameter_px:g}" stroke-linecap="round"'
+        f"{faded}{_series(series)}/>"
+    )
 
 
-def crosses(x, y, colour: str, size_px: float = 6.0, width_px: float = 1.2, resolution_px: float = 0.5) -> str:
-    """An x per point, as one path; NaN skipped."""
+def crosses(x, y, colour: str, size_px=6.0, width_px=1.2, series: str | None = None, resolution_px=0.5) -> str:
+    """An x per point, as one path named ``series`` (``data-series``); NaN skipped."""
     xs, ys = _points(np.asarray(x, dtype=float), np.asarray(y, dtype=float), resolution_px)
     if not xs:
         return ""
@@ -148,7 +162,27 @@ def crosses(x, y, colour: str, size_px: float = 6.0, width_px: float = 1.2, reso
         f"M{a - r:.1f} {b - r:.1f}l{size_px:g} {size_px:g}m0 {-size_px:g}l{-size_px:g} {size_px:g}"
         for a, b in zip(xs, ys)
     )
-    return f'<path d="{d}" fill="none" stroke="{colour}" stroke-width="{width_px:g}"/>'
+    return f'<path d="{d}" fill="none" stroke="{colour}" stroke-width="{width_px:g}"{_series(series)}/>'
+
+
+def box_fill(colour: str) -> str:
+    """A box plot's box paint: the series colour at half opacity, a dark outline."""
+    return f'fill="{colour}" fill-opacity="0.5" stroke="#333"'
+
+
+def legend(x: float, y: float, entries: list[tuple[str, str, str]]) -> str:
+    """A row of (label, colour, mark) from (x, y) px, mark ``dot``, ``cross`` or ``box``."""
+    out = []
+    for label, colour, mark in entries:
+        if mark == "dot":
+            out.append(dots([x + 5], [y - 3.5], colour, 6.0, resolution_px=0.1))
+        elif mark == "cross":
+            out.append(crosses([x + 5], [y - 3.5], colour, resolution_px=0.1))
+        else:
+            out.append(f'<rect x="{x:.1f}" y="{y - 8:.1f}" width="10" height="9" {box_fill(colour)}/>')
+        out.append(text(x + 14, y, label))
+        x += 26 + 6 * len(label)
+    return "".join(out)
 
 
 def polyline(

@@ -1,12 +1,12 @@
 """The outputs of a sweep, written to ``--report DIR``: ``summary.json`` (the JSON of ``millsim sweep --json``),
 ``members.csv`` (one row per member and controller: its draws, its noise seed, its status and every looper's
-KPIs) and ``index.html`` (the summary tables and the figures of ``services.sweep.figures``, inline)."""
+KPIs) and ``index.html`` (the summary tables and the SVG figures of ``services.sweep.figures``, inline)."""
 
-import base64
 import csv
 import json
 from pathlib import Path
 
+from services.sweep.figures import sweep_figures
 from services.sweep.run import SweepRun
 from services.sweep.template import render_html
 
@@ -34,8 +34,6 @@ def member_rows(run: SweepRun) -> tuple[list[str], list[list]]:
 
 def write_report(directory: Path, run: SweepRun, summary: dict | None = None) -> dict[str, Path]:
     """Write summary.json, members.csv and index.html into ``directory``; return their paths."""
-    from services.sweep.figures import sweep_figures  # matplotlib only where a report is drawn
-
     directory.mkdir(parents=True, exist_ok=True)
     summary = summary or summary_of(run)
     paths = {
@@ -49,8 +47,7 @@ def write_report(directory: Path, run: SweepRun, summary: dict | None = None) ->
         writer = csv.writer(f)
         writer.writerow(header)
         writer.writerows(rows)
-    figures = {name: base64.b64encode(png).decode("ascii") for name, png in sweep_figures(run.tally).items()}
-    paths["html"].write_text(render_html(summary, figures))
+    paths["html"].write_text(render_html(summary, sweep_figures(run.tally)))
     return paths
 
 

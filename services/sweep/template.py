@@ -1,7 +1,8 @@
-"""The sweep report's HTML (Jinja2, autoescaped), rendered from the JSON summary and the PNG figures; kept in a
+"""The sweep report's HTML (Jinja2, autoescaped), rendered from the JSON summary and the SVG figures; kept in a
 module so an installed wheel always has it."""
 
 import jinja2
+import markupsafe
 
 TEMPLATE = r"""<!doctype html>
 <html lang="en"><head><meta charset="utf-8">
@@ -13,7 +14,8 @@ TEMPLATE = r"""<!doctype html>
  th, td { border: 1px solid #ddd; padding: 2px 7px; text-align: right; vertical-align: top; }
  th { background: #f3f3f3; } td.l, th.l { text-align: left; }
  .bad { background: #f8d0d0; } .good { background: #d9f2d9; }
- .muted { color: #777; } img { max-width: 100%; border: 1px solid #eee; }
+ .muted { color: #777; } figure.sweep { margin: .5em 0; }
+ figure.sweep svg { max-width: 100%; height: auto; border: 1px solid #eee; }
 </style></head><body>
 <h1>millsim sweep {{ s.sweep }}</h1>
 <p>scenario <b>{{ s.scenario }}</b> on schedule <b>{{ s.schedule }}</b> &middot; {{ s.samples }} members (Latin hypercube,
@@ -38,13 +40,13 @@ TEMPLATE = r"""<!doctype html>
 </tr>{% endfor %}
 </table>
 
-{% if figures.get("distributions") %}<img alt="KPI distributions per controller" src="data:image/png;base64,{{ figures.distributions }}">{% endif %}
+{% if figures.get("distributions") %}<figure class="sweep" id="distributions">{{ figures.distributions }}</figure>{% endif %}
 
 <h2>KPIs against each parameter</h2>
-{% if figures.get("kpi_vs_parameters") %}<img alt="KPI against each varied parameter" src="data:image/png;base64,{{ figures.kpi_vs_parameters }}">{% endif %}
+{% if figures.get("kpi_vs_parameters") %}<figure class="sweep" id="kpi-vs-parameters">{{ figures.kpi_vs_parameters }}</figure>{% endif %}
 
 <h2>Where members failed</h2>
-{% if figures.get("failure_region") %}<img alt="failed members in the parameter space" src="data:image/png;base64,{{ figures.failure_region }}">
+{% if figures.get("failure_region") %}<figure class="sweep" id="failure-region">{{ figures.failure_region }}</figure>
 {% else %}<p class="good">No member failed under any controller (no slack strip, divergence, strip break or angle out of range).</p>{% endif %}
 {% if s.failures %}
 <table><tr><th>member</th><th class="l">controller</th><th class="l">status</th><th class="l">reason</th>{% for d in s.dimensions %}<th>{{ d.column }}</th>{% endfor %}</tr>
@@ -98,5 +100,8 @@ _ENV.globals.update(num=_num, worst_looper=_worst_looper, member_worst=_member_w
 _TEMPLATE = _ENV.from_string(TEMPLATE)
 
 
-def render_html(summary: dict, figures_b64: dict[str, str]) -> str:
-    return _TEMPLATE.render(s=summary, figures=figures_b64, shown=SHOWN)
+def render_html(summary: dict, figures_svg: dict[str, str]) -> str:
+    """The report; the figures are SVG ``services.sweep.figures`` drew (names escaped there), inserted as markup,
+    not as text."""
+    figures = {name: markupsafe.Markup(svg) for name, svg in figures_svg.items()}
+    return _TEMPLATE.render(s=summary, figures=figures, shown=SHOWN)

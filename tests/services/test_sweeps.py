@@ -40,7 +40,7 @@ def test_a_sweep_runs_through_the_queue_and_its_report_downloads(client):
     assert set(summary["controllers"]["hinf"]["loopers"]["4"]["sigma_rms_mpa"]) >= {"median", "p95", "max"}
     report = client.get(sweep["report_url"])
     assert report.status_code == 200 and report.headers["content-type"].startswith("text/html")
-    assert "millsim sweep paper-looper-k-e" in report.text and "data:image/png;base64," in report.text
+    assert "millsim sweep paper-looper-k-e" in report.text and report.text.count('<figure class="sweep"') == 2
     members = client.get(sweep["members_url"])
     rows = list(csv.DictReader(io.StringIO(members.text)))
     assert len(rows) == 12 and {r["controller"] for r in rows} == {"hinf", "ismc-h2hinf"}

@@ -6,6 +6,7 @@ import csv
 import json
 import multiprocessing
 import re
+import xml.etree.ElementTree as ET
 
 import numpy as np
 import pytest
@@ -137,8 +138,13 @@ def test_the_json_summary_and_the_report(tmp_path, capsys):
     assert len(rows) == 16 and {r["controller"] for r in rows} == {"pid", "hinf"}
     assert float(rows[0]["looper4.sigma_rms_mpa"]) > 0
     html = (tmp_path / "index.html").read_text()
-    assert len(re.findall(r'src="data:image/png;base64,', html)) == 2  # no failure region: nothing failed
+    figures = dict(re.findall(r'<figure class="sweep" id="([a-z-]+)">(<svg.*?</svg>)</figure>', html))
+    assert list(figures) == ["distributions", "kpi-vs-parameters"]  # no failure region: nothing failed
     assert "No member failed" in html
+    scatter = ET.fromstring(figures["kpi-vs-parameters"])
+    for name in ("pid", "hinf"):  # a panel per KPI and parameter, each with a point per member
+        paths = [p for p in scatter.iter("{http://www.w3.org/2000/svg}path") if p.get("data-series") == name]
+        assert [p.get("d").count("M") for p in paths] == [8] * 4 * 2
 
 
 @pytest.mark.parametrize(
