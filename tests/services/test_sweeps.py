@@ -1,11 +1,20 @@
 """Sweeps through the REST API: queued with the runs, progress as server-sent events, the summary, the HTML
-report and the CSV downloadable, bad requests refused in one line before they are queued."""
+report and the CSV downloadable, bad requests refused in one line before they are queued, and the report's
+figures drawn in a real browser."""
 
 import csv
 import io
 import json
+import re
 
+import numpy as np
 import pytest
+from PIL import Image
+
+from services.svg_draw import COLOURS
+from services.sweep.figures import FAILED, LABELS, sweep_figures
+from services.sweep.template import render_html
+from tests.sweep.tallies import synthetic_tally
 
 pytestmark = [pytest.mark.service, pytest.mark.timeout(180)]
 
@@ -92,3 +101,59 @@ def test_bad_sweeps_are_refused_in_one_line(client, body, detail):
     response = client.post("/sweeps", json=body)
     assert response.status_code == 422, response.text
     assert detail in response.json()["detail"] and "\n" not in response.json()["detail"]
+
+
+FIGURE_MARKS = """figure => Array.from(figure.querySelectorAll('path[data-series], rect.box')).map(mark => {
+    const box = mark.getBBox();
+    return {series: mark.getAttribute('data-series') || 'box', width: box.width, height: box.height};
+})"""
+
+
+def _marks(page, figure: str) -> list[dict]:
+    return page.eval_on_selector(f"figure#{figure}", FIGURE_MARKS)
+
+
+def _pixels_of(page, figure: str, colour: str, opacity: float = 1.0) -> int:
+    """How many pixels of the figure's picture have ``colour`` at ``opacity`` over white (give or take)."""
+    picture = Image.open(io.BytesIO(page.locator(f"figure#{figure}").screenshot())).convert("RGB")
+    want = np.array([int(colour[k : k + 2], 16) for k in (1, 3, 5)]) * opacity + 255 * (1 - opacity)
+    return int((np.abs(np.asarray(picture, dtype=float) - want).max(axis=2) < 24).sum())
+
+
+def test_the_report_draws_its_figures_in_a_browser(client, browser_page, live_server):
+    """The served report in headless Chromium: each figure is an image by its name, as wide as drawn or the
+    page, each controller's points painted in its colour; a report with failures (made-up KPIs) shows them as
+    red crosses."""
+    sweep_id = client.post("/sweeps", json=SMALL).json()["id"]
+    assert _events(client, f"/sweeps/{sweep_id}/events")[-1][0] == "done"
+    errors: list[str] = []
+    with browser_page(live_server) as bp:
+        page = bp.page
+        page.on("console", lambda message: message.type == "error" and errors.append(message.text))
+        page.goto(f"/sweeps/{sweep_id}/report")
+        for label in (LABELS["distributions"], LABELS["kpi_vs_parameters"]):
+            image = page.get_by_role("img", name=re.compile("^" + re.escape(label)))
+            assert image.count() == 1 and image.is_visible()
+            assert 300 < image.bounding_box()["width"] <= page.viewport_size["width"]
+        assert page.get_by_role("img", name=re.compile("^" + LABELS["failure_region"])).count() == 0
+        scatter = _marks(page, "kpi-vs-parameters")
+        assert len(scatter) == 4 * 2 * 2  # KPIs x varied parameters (K and E) x controllers
+        assert all(m["width"] > 100 for m in scatter), scatter  # the members spread over each parameter's range
+        for k, _ in enumerate(SMALL["controllers"]):
+            assert _pixels_of(page, "kpi-vs-parameters", COLOURS[k], opacity=0.6) > 50, SMALL["controllers"][k]
+        assert len([m for m in _marks(page, "distributions") if m["series"] == "box"]) == 4 * 2
+        page.set_content(_report_with_failures())
+        region = page.get_by_role("img", name=re.compile("^" + LABELS["failure_region"]))
+        assert region.is_visible() and "hinf: 7 of 40 failed" in region.get_attribute("aria-label")
+        crosses = [m for m in _marks(page, "failure-region") if m["series"] == "failed"]
+        assert len(crosses) == 1 and crosses[0]["width"] > 6 and crosses[0]["height"] > 6
+        assert _pixels_of(page, "failure-region", FAILED) > 7 * 6
+        assert bp.remote_requests() == [] and errors == []
+    assert client.delete(f"/sweeps/{sweep_id}").status_code == 204
+
+
+def _report_with_failures() -> str:
+    tally = synthetic_tally()
+    timing = ("wall_s", "member_seconds_per_wall_second", "engine_s", "disturbances_s", "reduction_s", "design_s")
+    summary = tally.summary() | {"executor": "made-up KPIs", "timing_s": dict.fromkeys(timing, 1.0)}
+    return render_html(summary, sweep_figures(tally))
