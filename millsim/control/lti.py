@@ -11,12 +11,12 @@ _EXPM_TERMS = 16
 
 # Ms: 601 log-spaced frequencies from 1e-2 to 1e4 rad/s, refined twice on 41-point grids around the
 # four largest grid peaks
-_MS_LOG_GRID = np.linspace(-2.0, 4.0, 601)  # log10 rad/s
-_MS_GRID = 10.0**_MS_LOG_GRID
-_MS_PEAKS_REFINED = 4
-_MS_REFINE_LEVELS = 2
-_MS_REFINE_POINTS = 41
-_MS_UNIT = np.linspace(0.0, 1.0, _MS_REFINE_POINTS)
+MS_LOG_GRID = np.linspace(-2.0, 4.0, 601)  # log10 rad/s
+MS_GRID = 10.0**MS_LOG_GRID
+MS_PEAKS_REFINED = 4
+MS_REFINE_LEVELS = 2
+MS_REFINE_POINTS = 41
+MS_UNIT = np.linspace(0.0, 1.0, MS_REFINE_POINTS)
 
 
 def expm(M: np.ndarray) -> np.ndarray:
@@ -88,17 +88,17 @@ def input_sensitivity_peak(A: np.ndarray, B: np.ndarray, K: np.ndarray, i: int, 
     """
     j = 1 - i
     mu = np.linalg.eigvals(A + np.outer(B[:, j], K[j]))
-    s = _sensitivity(mu, poles, _MS_GRID)
+    s = _sensitivity(mu, poles, MS_GRID)
     best = float(s.max())
     interior = np.flatnonzero((s[1:-1] >= s[:-2]) & (s[1:-1] >= s[2:])) + 1
-    peaks = interior[np.argsort(s[interior])[::-1][:_MS_PEAKS_REFINED]]
-    lo, hi = _MS_LOG_GRID[peaks - 1], _MS_LOG_GRID[peaks + 1]
-    for _ in range(_MS_REFINE_LEVELS):
-        grid = lo[:, None] + (hi - lo)[:, None] * _MS_UNIT[None, :]
+    peaks = interior[np.argsort(s[interior])[::-1][:MS_PEAKS_REFINED]]
+    lo, hi = MS_LOG_GRID[peaks - 1], MS_LOG_GRID[peaks + 1]
+    for _ in range(MS_REFINE_LEVELS):
+        grid = lo[:, None] + (hi - lo)[:, None] * MS_UNIT[None, :]
         local = _sensitivity(mu, poles, 10.0 ** grid.ravel()).reshape(grid.shape)
         best = max(best, float(local.max(initial=0.0)))
         m = np.argmax(local, axis=1)
         rows = np.arange(len(m))
         lo = grid[rows, np.maximum(m - 1, 0)]
-        hi = grid[rows, np.minimum(m + 1, _MS_REFINE_POINTS - 1)]
+        hi = grid[rows, np.minimum(m + 1, MS_REFINE_POINTS - 1)]
     return best

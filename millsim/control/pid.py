@@ -10,10 +10,11 @@ same model return identical gains. The README (section "PID baselines") gives th
 """
 
 from dataclasses import dataclass, field
+from functools import cache
 
 import numpy as np
 
-from millsim.control.lti import input_sensitivity_peak, sampled_free_response
+from millsim.control import lti
 from millsim.control.pid_schemes import (
     ATR,
     I_P,
@@ -227,27 +228,33 @@ def _full_gains(spec, log_gains, fixed):
     return gains
 
 
-def _step_errors(prob, Kr, horizon_s, dt_s):
-    """Exact sampled errors of the unit reference steps, shape (N+1, n_steps, n_err).
+def _itae(prob, Kr, horizon_s, dt_s):
+    """Trapezoid ITAE of the exact sampled errors of the unit reference steps, summed over steps and errors.
 
-    ``e_k = C Phi^k (x_0 - x_ss) + C x_ss - D r`` with ``Phi = expm(Acl dt)`` and ``x_0 = 0``: the
-    free response from ``x_0 - x_ss`` (``lti.sampled_free_response``) shifted by the steady state.
+    ``e_k = C Phi^k (x_0 - x_ss) + C x_ss - D r`` with ``Phi = expm(Acl dt)`` and ``x_0 = 0``: the free
+    response from ``x_0 - x_ss`` (``lti.sampled_free_response``) shifted by the steady state, reduced by its
+    compiled twin as the samples are formed.
     """
-    n_samples = int(round(horizon_s / dt_s)) + 1
+    from millsim.control import lti_kernel  # numba: imported by the first tuning, not by every user of this module
+
     Acl = prob.A + prob.B @ Kr
     x_ss = -np.linalg.solve(Acl, prob.F - prob.B @ ((Kr * prob.on_error) @ prob.E))
-    samples = sampled_free_response(Acl, -x_ss, prob.rows, n_samples, dt_s)
-    return samples + (x_ss[prob.rows] - prob.D).T[None]
+    m, n_blocks, weights = _time_weights(horizon_s, dt_s)
+    offset = (x_ss[prob.rows] - prob.D).T
+    return float(lti_kernel.weighted_abs_response(Acl, -x_ss, prob.rows, offset, dt_s, m, n_blocks, weights))
 
 
-def _itae(prob, Kr, horizon_s, dt_s):
-    """Trapezoid ITAE of the sampled step errors, summed over steps and errors."""
-    errors = np.abs(_step_errors(prob, Kr, horizon_s, dt_s))
-    errors = errors.reshape(errors.shape[0], -1).sum(axis=1)
-    t = np.arange(errors.shape[0]) * dt_s
-    weights = np.full(errors.shape[0], dt_s)
+@cache
+def _time_weights(horizon_s, dt_s):
+    """The sample blocks of ``lti.sampled_free_response`` and the trapezoid weights times ``t``, per sample."""
+    n_samples = int(round(horizon_s / dt_s)) + 1
+    m = 1 << int(np.ceil(0.5 * np.log2(n_samples)))
+    t = np.arange(n_samples) * dt_s
+    weights = np.full(n_samples, dt_s)
     weights[[0, -1]] *= 0.5
-    return float(np.sum(weights * t * errors))
+    weights_t = weights * t
+    weights_t.setflags(write=False)
+    return m, -(-n_samples // m), weights_t
 
 
 def _tuned_inputs(spec):
@@ -268,7 +275,8 @@ def _evaluate(prob, K, horizon_s, dt_s):
     stays well defined when a loop has several crossovers or is conditionally stable.
     """
     Kr = K[:, prob.keep]
-    poles = np.linalg.eigvals(prob.A + prob.B @ Kr)
+    tuned = _tuned_inputs(prob.scheme)
+    poles, *mus = _poles(prob, Kr, tuned)
     slowest, fastest = float(poles.real.max()), float(poles.real.min())
     if slowest >= 0.0:
         violation = 2.0 + slowest
@@ -277,12 +285,30 @@ def _evaluate(prob, K, horizon_s, dt_s):
     violation += max(0.0, -POLE_SPEED_LIMIT_PER_S - fastest) / POLE_SPEED_LIMIT_PER_S
     if violation > 0.0:
         return _Evaluation(_INFEASIBLE_COST * (1.0 + violation), np.inf, violation, {}, poles)
-    ms = {INPUT_LABELS[i]: input_sensitivity_peak(prob.A, prob.B, Kr, i, poles) for i in _tuned_inputs(prob.scheme)}
+    ms = {INPUT_LABELS[i]: _sensitivity_peak(mu, poles) for i, mu in zip(tuned, mus)}
     violation = sum(max(0.0, v - MS_LIMIT) for v in ms.values())
     if violation > 0.0:
         return _Evaluation(_INFEASIBLE_COST * (1.0 + violation), np.inf, violation, ms, poles)
     itae = _itae(prob, Kr, horizon_s, dt_s)
     return _Evaluation(itae, itae, 0.0, ms, poles)
+
+
+def _poles(prob, Kr, inputs):
+    """Eigenvalues of ``A + B K`` and of ``A + B_j K_j`` (loop ``j = 1 - i`` closed) for each input ``i``, in one
+    batched call (the same LAPACK routine on each matrix as one call per matrix, so the same values)."""
+    loops = [prob.A + np.outer(prob.B[:, 1 - i], Kr[1 - i]) for i in inputs]
+    return np.linalg.eigvals(np.stack([prob.A + prob.B @ Kr, *loops])).astype(complex, copy=False)
+
+
+def _sensitivity_peak(mu, poles):
+    """``lti.input_sensitivity_peak`` from the poles, compiled (``lti_kernel.sensitivity_peak``)."""
+    from millsim.control import lti_kernel  # numba, as in _itae
+
+    return float(
+        lti_kernel.sensitivity_peak(
+            mu, poles, lti.MS_LOG_GRID, lti.MS_GRID, lti.MS_UNIT, lti.MS_PEAKS_REFINED, lti.MS_REFINE_LEVELS
+        )
+    )
 
 
 def _feasible_start(scheme, prob, fixed, horizon_s, dt_s):
@@ -363,5 +389,5 @@ def _robustness(prob, K, ev, horizon_s):
     out["fastest_pole_limit_per_s"] = -POLE_SPEED_LIMIT_PER_S
     if prob.scheme.fixed:
         Kr = K[:, prob.keep]
-        out["ms_atr_ltcb_reported"] = input_sensitivity_peak(prob.A, prob.B, Kr, ATR, ev.poles)
+        out["ms_atr_ltcb_reported"] = _sensitivity_peak(_poles(prob, Kr, [ATR])[1], ev.poles)
     return out
