@@ -10,23 +10,24 @@ same model return identical gains. The README (section "PID baselines") gives th
 """
 
 from dataclasses import dataclass, field
-from functools import cache
 
 import numpy as np
 
-from millsim.control import lti
+from millsim.control.pid_cost import (
+    MS_LIMIT,
+    POLE_SPEED_LIMIT_PER_S,
+    closed_loops,
+    evaluate,
+    itae,
+    problem,
+    sensitivity_peaks,
+)
 from millsim.control.pid_schemes import (
     ATR,
-    I_P,
-    I_Q,
-    I_SIGMA,
-    I_THETA,
-    INPUT_LABELS,
     N_INPUTS,
     N_STATES,
     PID_SCHEMES,
     PID_START_GAINS,
-    Scheme,
     fixed_gains,
     pid_gain_matrix,
     scheme_of,
@@ -35,11 +36,8 @@ from millsim.errors import SynthesisError
 
 __all__ = ["GAIN_BOUNDS", "MS_LIMIT", "PID_SCHEMES", "POLE_SPEED_LIMIT_PER_S", "PidTuning", "pid_itae", "tune_pid"]
 
-MS_LIMIT = 2.0  # peak input sensitivity at each tuned plant input
-POLE_SPEED_LIMIT_PER_S = 1000.0  # no closed-loop pole faster than -1000 1/s
 GAIN_BOUNDS = (1e-5, 1e2)  # every tuned gain, in its paper unit
 
-_INFEASIBLE_COST = 1e9
 _MAX_BACKOFFS = 30
 _NM_SIMPLEX_STEPS_DECADES = (1.0, 0.3, 0.1)
 _NM_OPTIONS = {"maxfev": 1000, "xatol": 1e-3, "fatol": 1e-7, "adaptive": False}
@@ -78,37 +76,6 @@ class PidTuning:
     poles: np.ndarray = field(repr=False)
 
 
-@dataclass(frozen=True)
-class _Problem:
-    """The reduced reference-step model of one scheme on one model.
-
-    ``x' = (A + B K) x + (F - B (K * on_error) E) r`` for the stepped references ``r``: the
-    regulator terms act on errors, the LTCB on the measured angle (``on_error`` is 0 there).
-    ``rows`` pick the tracked states of the reduced state, whose errors are ``x[rows] - D r``.
-    """
-
-    scheme: Scheme
-    A: np.ndarray
-    B: np.ndarray
-    keep: np.ndarray
-    E: np.ndarray
-    F: np.ndarray
-    rows: np.ndarray
-    D: np.ndarray
-    on_error: np.ndarray
-
-
-@dataclass(frozen=True)
-class _Evaluation:
-    """Feasibility and cost of one gain set."""
-
-    cost: float
-    itae: float
-    violation: float
-    ms: dict[str, float]
-    poles: np.ndarray
-
-
 def pid_itae(A, B, scheme, gains, *, horizon_s=3.0, dt_s=1e-3):
     """ITAE of a scheme's unit reference steps for given gains (the tuning cost, unconstrained).
 
@@ -128,11 +95,12 @@ def pid_itae(A, B, scheme, gains, *, horizon_s=3.0, dt_s=1e-3):
     float
         ITAE in deg*s^2 plus MPa*s^2, or ``inf`` when the closed loop is not stable.
     """
-    prob = _problem(*_check_model(A, B, horizon_s, dt_s), scheme_of(scheme))
-    Kr = pid_gain_matrix(scheme, gains)[:, prob.keep]
-    if np.linalg.eigvals(prob.A + prob.B @ Kr).real.max() >= 0.0:
+    prob = problem(*_check_model(A, B, horizon_s, dt_s), scheme_of(scheme), horizon_s, dt_s)
+    Kr = np.ascontiguousarray(pid_gain_matrix(scheme, gains)[:, prob.keep])
+    loops, eigenvalues = closed_loops(prob, Kr, np.zeros(0, dtype=int))
+    if eigenvalues[0].real.max() >= 0.0:
         return float("inf")
-    return _itae(prob, Kr, horizon_s, dt_s)
+    return itae(prob, Kr, loops[0])
 
 
 def tune_pid(A, B, scheme="pid", *, horizon_s=3.0, dt_s=1e-3):
@@ -165,12 +133,12 @@ def tune_pid(A, B, scheme="pid", *, horizon_s=3.0, dt_s=1e-3):
     """
     spec = scheme_of(scheme)
     A, B = _check_model(A, B, horizon_s, dt_s)
-    prob = _problem(A, B, spec)
+    prob = problem(A, B, spec, horizon_s, dt_s)
     fixed = fixed_gains(scheme, A)
-    x0 = _feasible_start(scheme, prob, fixed, horizon_s, dt_s)
-    gains = _full_gains(spec, _search(prob, scheme, x0, fixed, horizon_s, dt_s), fixed)
+    x0 = _feasible_start(scheme, prob, fixed)
+    gains = _full_gains(spec, _search(prob, scheme, x0, fixed), fixed)
     K = pid_gain_matrix(scheme, gains)
-    ev = _evaluate(prob, K, horizon_s, dt_s)
+    ev = evaluate(prob, K)
     if ev.violation > 0.0:
         raise SynthesisError(f"controller: tuning of scheme {scheme!r} ended infeasible (violation {ev.violation:.3g})")
     poles = np.sort_complex(ev.poles)
@@ -192,35 +160,6 @@ def _check_model(A, B, horizon_s, dt_s):
     return A, B
 
 
-def _problem(A, B, spec):
-    """Drop the scheme's unused integrator states and build the reference-step model.
-
-    The regulators act on the errors ``theta - theta_r`` and ``sigma - sigma_r``, and the integrators
-    follow ``q' = dtheta - r_theta``, ``p' = dsigma - r_sigma``, so ``x' = (A + B K) x + (F - B K E) r``
-    with ``E r`` placing ``r`` in the ``theta`` and ``sigma`` rows and ``F r`` placing ``-r`` in the ``q``
-    and ``p`` rows. The LTCB of ``"pid-angle-only"`` computes the load torque at the *measured* angle, so
-    its gain acts on ``theta``, not on ``theta - theta_r`` (on the error, a ``theta_r`` step would kick the
-    torque the wrong way and leave ``sigma`` off ``sigma_r`` for good); in ``u0 = K x`` about the trim at
-    the current references the two agree. An integrator the scheme does not feed back (``p`` of
-    ``"pid-angle-only"``) is a pure integrator at ``s = 0`` that nothing depends on: it is dropped.
-    """
-    keep = np.array([i for i in range(N_STATES) if i not in spec.unused])
-    for i in spec.unused:
-        if np.any(A[keep, i] != 0.0):
-            raise SynthesisError(f"controller: state {i} is not a pure integrator in A")
-    steps = list(spec.steps)
-    E = np.zeros((N_STATES, 2))
-    E[[I_THETA, I_SIGMA], [0, 1]] = 1.0
-    F = np.zeros((N_STATES, 2))
-    F[[I_Q, I_P], [0, 1]] = -1.0
-    rows = np.array([int(np.flatnonzero(keep == i)[0]) for i in spec.errors])
-    E, F = E[keep][:, steps], F[keep][:, steps]
-    on_error = np.ones((N_INPUTS, N_STATES))
-    for term in spec.fixed:
-        on_error[term.row, term.col] = 0.0
-    return _Problem(spec, A[np.ix_(keep, keep)], B[keep], keep, E, F, rows, E[rows], on_error[:, keep])
-
-
 def _full_gains(spec, log_gains, fixed):
     """Map log10 tuned gains plus fixed gains to a named dict."""
     gains = {term.name: float(10.0**v) for term, v in zip(spec.tuned, log_gains)}
@@ -228,96 +167,13 @@ def _full_gains(spec, log_gains, fixed):
     return gains
 
 
-def _itae(prob, Kr, horizon_s, dt_s):
-    """Trapezoid ITAE of the exact sampled errors of the unit reference steps, summed over steps and errors.
-
-    ``e_k = C Phi^k (x_0 - x_ss) + C x_ss - D r`` with ``Phi = expm(Acl dt)`` and ``x_0 = 0``: the free
-    response from ``x_0 - x_ss`` (``lti.sampled_free_response``) shifted by the steady state, reduced by its
-    compiled twin as the samples are formed.
-    """
-    from millsim.control import lti_kernel  # numba: imported by the first tuning, not by every user of this module
-
-    Acl = prob.A + prob.B @ Kr
-    x_ss = -np.linalg.solve(Acl, prob.F - prob.B @ ((Kr * prob.on_error) @ prob.E))
-    m, n_blocks, weights = _time_weights(horizon_s, dt_s)
-    offset = (x_ss[prob.rows] - prob.D).T
-    return float(lti_kernel.weighted_abs_response(Acl, -x_ss, prob.rows, offset, dt_s, m, n_blocks, weights))
-
-
-@cache
-def _time_weights(horizon_s, dt_s):
-    """The sample blocks of ``lti.sampled_free_response`` and the trapezoid weights times ``t``, per sample."""
-    n_samples = int(round(horizon_s / dt_s)) + 1
-    m = 1 << int(np.ceil(0.5 * np.log2(n_samples)))
-    t = np.arange(n_samples) * dt_s
-    weights = np.full(n_samples, dt_s)
-    weights[[0, -1]] *= 0.5
-    weights_t = weights * t
-    weights_t.setflags(write=False)
-    return m, -(-n_samples // m), weights_t
-
-
-def _tuned_inputs(spec):
-    """Plant inputs whose loop carries at least one tuned gain."""
-    return sorted({term.row for term in spec.tuned})
-
-
-def _evaluate(prob, K, horizon_s, dt_s):
-    """Constraint violation, Ms and ITAE of one gain matrix (ITAE only when feasible).
-
-    Infeasible points cost ``1e9 (1 + violation)``, more than any feasible one. The slowest pole must
-    decay by ``e`` within the horizon, so the finite-horizon ITAE cannot hide a slow, nearly cancelled
-    mode: without that bound the angle PI of ``"pid-angle-only"``, whose plant is already type 1 once the
-    LTCB cancels the looper stiffness, lets its integral action fade to a pole near -0.01 1/s. Ms is
-    chosen over separate gain and phase margins because one number bounds both (``Ms <= 2`` guarantees
-    at least 6 dB and 29 deg), it also catches a near-approach of -1 away from the crossovers, which the
-    lightly damped looper/tension mode (open loop -1.15 +- 18.1j 1/s on eq (21)) makes likely, and it
-    stays well defined when a loop has several crossovers or is conditionally stable.
-    """
-    Kr = K[:, prob.keep]
-    tuned = _tuned_inputs(prob.scheme)
-    poles, *mus = _poles(prob, Kr, tuned)
-    slowest, fastest = float(poles.real.max()), float(poles.real.min())
-    if slowest >= 0.0:
-        violation = 2.0 + slowest
-        return _Evaluation(_INFEASIBLE_COST * (1.0 + violation), np.inf, violation, {}, poles)
-    violation = max(0.0, slowest + 1.0 / horizon_s) * horizon_s
-    violation += max(0.0, -POLE_SPEED_LIMIT_PER_S - fastest) / POLE_SPEED_LIMIT_PER_S
-    if violation > 0.0:
-        return _Evaluation(_INFEASIBLE_COST * (1.0 + violation), np.inf, violation, {}, poles)
-    ms = {INPUT_LABELS[i]: _sensitivity_peak(mu, poles) for i, mu in zip(tuned, mus)}
-    violation = sum(max(0.0, v - MS_LIMIT) for v in ms.values())
-    if violation > 0.0:
-        return _Evaluation(_INFEASIBLE_COST * (1.0 + violation), np.inf, violation, ms, poles)
-    itae = _itae(prob, Kr, horizon_s, dt_s)
-    return _Evaluation(itae, itae, 0.0, ms, poles)
-
-
-def _poles(prob, Kr, inputs):
-    """Eigenvalues of ``A + B K`` and of ``A + B_j K_j`` (loop ``j = 1 - i`` closed) for each input ``i``, in one
-    batched call (the same LAPACK routine on each matrix as one call per matrix, so the same values)."""
-    loops = [prob.A + np.outer(prob.B[:, 1 - i], Kr[1 - i]) for i in inputs]
-    return np.linalg.eigvals(np.stack([prob.A + prob.B @ Kr, *loops])).astype(complex, copy=False)
-
-
-def _sensitivity_peak(mu, poles):
-    """``lti.input_sensitivity_peak`` from the poles, compiled (``lti_kernel.sensitivity_peak``)."""
-    from millsim.control import lti_kernel  # numba, as in _itae
-
-    return float(
-        lti_kernel.sensitivity_peak(
-            mu, poles, lti.MS_LOG_GRID, lti.MS_GRID, lti.MS_UNIT, lti.MS_PEAKS_REFINED, lti.MS_REFINE_LEVELS
-        )
-    )
-
-
-def _feasible_start(scheme, prob, fixed, horizon_s, dt_s):
+def _feasible_start(scheme, prob, fixed):
     """Log10 starting gains: the first feasible point of ``_start_candidates`` on this model."""
     spec = prob.scheme
     x_fixed = np.log10([PID_START_GAINS[scheme][term.name] for term in spec.tuned])
     for x0 in _start_candidates(x_fixed):
         K = pid_gain_matrix(scheme, _full_gains(spec, x0, fixed))
-        if _evaluate(prob, K, horizon_s, dt_s).violation == 0.0:
+        if evaluate(prob, K).violation == 0.0:
             return x0
     raise SynthesisError(f"controller: no feasible starting gains for scheme {scheme!r}")
 
@@ -343,7 +199,7 @@ def _start_candidates(x_fixed):
             x0 = x0 + step  # step by step, as the halving always went: the same floats, so the same starts
 
 
-def _search(prob, scheme, x0, fixed, horizon_s, dt_s):
+def _search(prob, scheme, x0, fixed):
     """Nelder-Mead in log10 gain space from ``x0``, restarted with shrinking simplices.
 
     Each run starts from the best point so far with an axis-aligned simplex of 1, 0.3 and 0.1 decades:
@@ -354,10 +210,13 @@ def _search(prob, scheme, x0, fixed, horizon_s, dt_s):
     import scipy.optimize  # 0.2 s to import: a run whose tunings are all in the design cache never pays it
 
     spec = prob.scheme
+    fixed_K = pid_gain_matrix(scheme, {**{term.name: 0.0 for term in spec.tuned}, **fixed})
 
     def cost(x):
-        K = pid_gain_matrix(scheme, _full_gains(spec, x, fixed))
-        return _evaluate(prob, K, horizon_s, dt_s).cost
+        K = fixed_K.copy()  # pid_gain_matrix(scheme, _full_gains(spec, x, fixed)) without its checks of the names
+        for term, v in zip(spec.tuned, x):
+            K[term.row, term.col] = term.sign * float(10.0**v)
+        return evaluate(prob, K).cost
 
     lo, hi = np.log10(GAIN_BOUNDS)
     best_x, best_cost = x0, cost(x0)
@@ -388,6 +247,6 @@ def _robustness(prob, K, ev, horizon_s):
     out["fastest_pole_real_per_s"] = float(ev.poles.real.min())
     out["fastest_pole_limit_per_s"] = -POLE_SPEED_LIMIT_PER_S
     if prob.scheme.fixed:
-        Kr = K[:, prob.keep]
-        out["ms_atr_ltcb_reported"] = _sensitivity_peak(_poles(prob, Kr, [ATR])[1], ev.poles)
+        _, eigenvalues = closed_loops(prob, np.ascontiguousarray(K[:, prob.keep]), np.array([ATR]))
+        out["ms_atr_ltcb_reported"] = float(sensitivity_peaks(eigenvalues[1:], ev.poles)[0])
     return out
