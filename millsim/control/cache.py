@@ -17,7 +17,7 @@ from typing import TypeVar
 import numpy as np
 
 # what a design is computed with besides its inputs
-_DESIGN_PACKAGES = ("numpy", "scipy", "cvxpy", "clarabel")
+_DESIGN_PACKAGES = ("numpy", "scipy", "numba", "cvxpy", "clarabel")
 
 T = TypeVar("T")
 
