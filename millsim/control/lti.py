@@ -1,7 +1,9 @@
 """Linear time-invariant tools for tuning on a nominal model: the matrix exponential, exact sampled
 responses, and the peak input sensitivity of one loop of a state feedback.
 
-numpy only: ``expm`` says why scipy's routine is not used here.
+numpy only: ``expm`` says why scipy's routine is not used here. These are the readable references: the
+tuning evaluates compiled twins of ``expm``, ``sampled_free_response`` and ``input_sensitivity_peak``
+(:mod:`millsim.control.lti_kernel`), tested against them.
 """
 
 import numpy as np

@@ -6,7 +6,8 @@ eq (21)'s augmented state. :func:`tune_pid` minimises the ITAE of a 1 deg ``thet
 ``sigma_r`` step of the linear model by Nelder-Mead on log10 gains from fixed starts, subject to a peak
 input sensitivity ``Ms <= 2`` at every tuned plant input and closed-loop poles with real parts in
 ``[-1000, -1 / horizon_s]`` 1/s. No random numbers and no disturbance scenario enter it: two runs on the
-same model return identical gains. The README (section "PID baselines") gives the procedure step by step.
+same model return identical gains. The README (section "PID baselines") gives the procedure step by step;
+:mod:`millsim.control.pid_cost` holds the cost of one gain set.
 """
 
 from dataclasses import dataclass, field
@@ -108,7 +109,7 @@ def tune_pid(A, B, scheme="pid", *, horizon_s=3.0, dt_s=1e-3):
 
     The cost is an ITAE of exact samples of the linear model (the closed loop discretised with the
     matrix exponential over ``horizon_s`` at ``dt_s``, the integral by the trapezoid rule); about
-    1000-1500 evaluations, a few seconds per scheme.
+    1000-1500 evaluations (``millsim.control.pid_cost``, compiled), about 0.1 s per scheme on a looper model.
 
     Parameters
     ----------
