@@ -41,7 +41,7 @@ from millsim.sim.batch import BatchMember, BatchSimulation, LaneBlock
 from millsim.sim.engine import STATUS_NAMES, Block, member_block
 from millsim.sim.result import SimResult
 
-Disturbances = Callable[[int, int], np.ndarray]  # (k0, k1) -> (k1 - k0, n_disturbances, n_members), SI
+Disturbances = Callable[[int, int], np.ndarray]  # (k0, k1) -> (k1 - k0, n_disturbances, len(batch.tables)), SI
 OnAdvance = Callable[[int, np.ndarray, LaneBlock], None]  # (k0, dist, lanes) after every advance
 ApplyEvent = Callable[[int, Event], None]  # (member, event) at the event's period
 
@@ -164,7 +164,7 @@ class TogetherRuns:
             if after_event is not None:
                 after_event(b)
 
-        dist = _stacked(self.tables, self.batch)
+        dist = _stacked(self.batch)
         drive_batch(self.batch, dist, self.events, self.n_totals, self.periods, on_advance, apply)
         return logs
 
@@ -180,7 +180,7 @@ def run_together(requests: Sequence[RunRequest]) -> list[SimResult]:
         for b, sim in enumerate(members):
             ks = lanes.member_periods(b)
             blocks[b].append(member_block(lanes.member_views(b), b % lanes.width, ks, sim.bank))
-            dists[b].append(dist[ks - k0, :, b])
+            dists[b].append(dist[ks - k0, :, lanes.columns[b]])
 
     logs = runs.drive(keep)
     share = runs.batch.engine_s / len(members)
@@ -312,44 +312,33 @@ class _Records:
         return TraceSamples(t, theta, sigma, theta_ref, sigma_ref, sim.params.looper_numbers)
 
 
-def _stacked(tables: Sequence[DisturbanceTable], batch: BatchSimulation) -> Disturbances:
-    """The members' disturbances side by side; a member that stopped or finished gets zeros (it does not move).
-    Each block is the same memory, written over by the next: its consumers (the engine, ``on_advance``) copy what
-    they keep.
+def _stacked(batch: BatchSimulation) -> Disturbances:
+    """The disturbances of the batch's distinct tables side by side, a column each (``BatchSimulation.tables``:
+    members that share a table, one seed under several controllers, read its one column); a table no running
+    member reads gets zeros. Each block is the same memory, written over by the next: its consumers (the engine,
+    ``on_advance``) copy what they keep.
 
-    Members of one scenario are sampled together (``DisturbanceBatch``: the values their own tables give, to the
-    bit, for a fraction of the cost), and a table that members share (one seed under several controllers) is
-    sampled once for them; a batch's members may run different scenarios, so one sampler per scenario."""
-    samplers = []
-    for members in _by_scenario(tables):
-        distinct = list({id(tables[b]): tables[b] for b in members}.values())
-        lanes = np.array([next(i for i, t in enumerate(distinct) if t is tables[b]) for b in members])
-        samplers.append((_index(members), DisturbanceBatch(distinct), lanes))
-
+    Tables of one scenario are sampled together (``DisturbanceBatch``: the values their own tables give, to the
+    bit, for a fraction of the cost); a batch's members may run different scenarios, so one sampler per scenario."""
+    tables = batch.tables
+    samplers = [(_index(columns), DisturbanceBatch([tables[c] for c in columns])) for columns in _by_scenario(tables)]
     # one buffer for every block: a block is megabytes, and memory that is fresh each time (a pool worker's malloc
     # maps every large block anew) is faulted in page by page; nothing keeps a block past its advance
-    buffer = np.zeros((0, batch.layout.n_disturbances, batch.n_members))
+    buffer = np.zeros((0, batch.layout.n_disturbances, len(tables)))
 
     def block(k0: int, k1: int) -> np.ndarray:
         nonlocal buffer
         if buffer.shape[0] < k1 - k0:
             buffer = np.zeros((k1 - k0, *buffer.shape[1:]))
-        dist, running = buffer[: k1 - k0], batch.running
-        for members, sampler, lanes in samplers:
-            dist[:, :, members] = _spread(sampler.block(k0, k1), lanes) if running[members].any() else 0.0
-        if not running.all():
-            dist[:, :, ~running] = 0.0
+        dist, read = buffer[: k1 - k0], np.zeros(len(tables), dtype=bool)
+        read[batch.columns[batch.running]] = True
+        for columns, sampler in samplers:
+            dist[:, :, columns] = sampler.block(k0, k1) if read[columns].any() else 0.0
+        if not read.all():
+            dist[:, :, ~read] = 0.0
         return dist
 
     return block
-
-
-def _spread(sampled: np.ndarray, lanes: np.ndarray) -> np.ndarray:
-    """The distinct tables' ``sampled`` disturbances for every lane (``lanes[i]``: the table of lane ``i``); one
-    table or one a lane need no gathered copy (numpy broadcasts the one, the other is already in place)."""
-    if sampled.shape[2] == 1 or sampled.shape[2] == lanes.size:  # lanes then are all 0, or 0, 1, 2, ...
-        return sampled
-    return sampled[:, :, lanes]
 
 
 def _by_scenario(tables: Sequence[DisturbanceTable]) -> list[list[int]]:
