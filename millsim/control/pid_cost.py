@@ -77,7 +77,7 @@ def problem(A, B, spec, horizon_s, dt_s):
     F = np.zeros((N_STATES, 2))
     F[[I_Q, I_P], [0, 1]] = -1.0
     rows = np.array([int(np.flatnonzero(keep == i)[0]) for i in spec.errors])
-    E, F = E[keep][:, steps], F[keep][:, steps]
+    E, F = (np.ascontiguousarray(M[keep][:, steps]) for M in (E, F))  # one compiled signature for every scheme
     on_error = np.ones((N_INPUTS, N_STATES))
     for term in spec.fixed:
         on_error[term.row, term.col] = 0.0
