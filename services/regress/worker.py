@@ -1,8 +1,8 @@
 """What runs on a worker (pool process or Dask worker): cases, or one controller design to warm the cache.
 
-``run_cases`` runs cases that share a mill on one batch (``millsim.batch_runner.
-fold_together``: each run is the one ``run_scenario`` gives alone, its KPIs and strip break folded as its blocks
-arrive, its records assembled only where traces are wanted), ``run_case`` one case alone (a coil change), and
+``run_cases`` runs cases that share a mill on one batch (``millsim.batch_runner.fold_together``: each run is
+the one ``run_scenario`` gives alone, its KPIs and strip break folded as its blocks arrive, its traces taken
+from the records only where they are wanted), ``run_case`` one case alone (a coil change), and
 both send back only what the report needs: a health verdict, the KPIs of every looper and, for the first seed of
 each scenario or a failed run, decimated traces. A crash or a divergence becomes a ``CaseResult`` with its
 reason, never an exception, so the rest of the batch completes.
