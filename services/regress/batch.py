@@ -1,7 +1,8 @@
 """Running the cases of a suite on an executor: controller designs first, then the cases in batches, figures as
 scenarios complete.
 
-Every distinct controller design the cases need is one task (the slow PID tunings first). Cases that share
+Each distinct PID tuning the cases need is one task (they come first: on an empty cache they are the slow
+ones), and the other designs of a mill one task together. Cases that share
 a mill (the same schedule, looper, options, control period, substeps and recording: the seeds of a scenario
 under every controller set, and the scenarios of one schedule) run together on one ``BatchSimulation``, up to
 ``MAX_BATCH_CASES`` at a time (``worker.run_cases``, ``millsim.batch_runner.fold_together``), each with its own
@@ -23,7 +24,7 @@ from millsim.schedule import schedule_hash, to_params
 from services.regress.results import CaseResult, DesignOutcome
 from services.regress.suite import Case
 from services.regress.svg import scenario_figure_svg
-from services.regress.worker import DesignTask, crash_reason, design_task, run_cases
+from services.regress.worker import DesignTask, crash_reason, design_tasks_of, run_cases
 
 # (phase "synthesis", "runs" or "plots", finished count, total, what finished)
 Progress = Callable[[str, int, int, str], None]
@@ -128,24 +129,24 @@ class _Batch:
         self.pending = {}
 
     def run(self) -> None:
-        for key, task in sorted(self.designs.items(), key=lambda kv: kv[1].controller not in PID_SCHEMES):
-            self.pending[self.executor.submit(design_task, task)] = ("design", key)
+        for keys in _design_groups(self.designs):
+            self.pending[self.executor.submit(design_tasks_of, [self.designs[k] for k in keys])] = ("design", keys)
         self._submit_ready(None)
         while self.pending:
             for future in self.executor.wait_any(self.pending):
                 kind, ref = self.pending.pop(future)
-                {"design": self._on_design, "batch": self._on_batch}[kind](future, ref)
+                {"design": self._on_designs, "batch": self._on_batch}[kind](future, ref)
 
-    def _on_design(self, future, key) -> None:
-        self.designs_done.append(_design_outcome(future, self.designs[key]))
-        d = self.designs_done[-1]
-        self.note(
-            "synthesis",
-            len(self.designs_done),
-            len(self.designs),
-            f"{d.controller} looper {d.number} ({d.schedule_name})",
-        )
-        self._submit_ready(key)
+    def _on_designs(self, future, keys: list[tuple]) -> None:
+        for key, d in zip(keys, _design_outcomes(future, [self.designs[k] for k in keys])):
+            self.designs_done.append(d)
+            self.note(
+                "synthesis",
+                len(self.designs_done),
+                len(self.designs),
+                f"{d.controller} looper {d.number} ({d.schedule_name})",
+            )
+            self._submit_ready(key)
 
     def _submit_ready(self, finished) -> None:
         """Submit the batches whose last missing design is ``finished`` (None: those that need none), longest first."""
@@ -193,11 +194,23 @@ def _cost(case: Case) -> float:
     return case.scenario.duration_s / case.scenario.control_period_s * n
 
 
-def _design_outcome(future, task: DesignTask) -> DesignOutcome:
+def _design_groups(designs: dict[tuple, DesignTask]) -> list[list[tuple]]:
+    """The designs' keys as tasks: each PID tuning alone and first (they are the slow ones on an empty cache), the
+    other designs of a mill together. On a warm cache a design is a millisecond's look-up, and a task of its own
+    cost as much again in passing it to a worker and back: 110 of them held the batches up for a quarter second."""
+    pid = [[k] for k, t in designs.items() if t.controller in PID_SCHEMES]
+    by_mill: dict[tuple, list[tuple]] = {}
+    for k, t in designs.items():
+        if t.controller not in PID_SCHEMES:
+            by_mill.setdefault(k[:2], []).append(k)  # the schedule's hash and the scenario's looper
+    return pid + list(by_mill.values())
+
+
+def _design_outcomes(future, tasks: list[DesignTask]) -> list[DesignOutcome]:
     try:
         return future.result()
     except Exception as exc:  # noqa: BLE001 - a lost worker: the cases redesign (or fail) on their own
-        return DesignOutcome(task.number, task.controller, task.schedule.name, 0.0, crash_reason(exc))
+        return [DesignOutcome(t.number, t.controller, t.schedule.name, 0.0, crash_reason(exc)) for t in tasks]
 
 
 def _batch_results(future, cases: list[Case]) -> list[CaseResult]:

@@ -187,6 +187,11 @@ def design_task(task: DesignTask) -> DesignOutcome:
     return DesignOutcome(task.number, task.controller, task.schedule.name, time.perf_counter() - t0, error)
 
 
+def design_tasks_of(tasks: list[DesignTask]) -> list[DesignOutcome]:
+    """``design_task`` of each of ``tasks``, in one task of the executor."""
+    return [design_task(t) for t in tasks]
+
+
 def crash_reason(exc: BaseException) -> str:
     """One line: a MillsimError's own message, otherwise the exception type, message and where it was raised."""
     if isinstance(exc, MillsimError):
