@@ -1,8 +1,8 @@
 """What runs on a worker (pool process or Dask worker): cases, or one controller design to warm the cache.
 
-``run_cases`` runs cases that share a mill on one batch (``millsim.batch_runner.
-fold_together``: each run is the one ``run_scenario`` gives alone, its KPIs and strip break folded as its blocks
-arrive, its records assembled only where traces are wanted), ``run_case`` one case alone (a coil change), and
+``run_cases`` runs cases that share a mill on one batch (``millsim.batch_runner.fold_together``: each run is
+the one ``run_scenario`` gives alone, its KPIs and strip break folded as its blocks arrive, its traces taken
+from the records only where they are wanted), ``run_case`` one case alone (a coil change), and
 both send back only what the report needs: a health verdict, the KPIs of every looper and, for the first seed of
 each scenario or a failed run, decimated traces. A crash or a divergence becomes a ``CaseResult`` with its
 reason, never an exception, so the rest of the batch completes.
@@ -185,6 +185,11 @@ def design_task(task: DesignTask) -> DesignOutcome:
     except Exception as exc:  # noqa: BLE001 - the cases that need this design will fail with the same reason, in the report
         error = crash_reason(exc)
     return DesignOutcome(task.number, task.controller, task.schedule.name, time.perf_counter() - t0, error)
+
+
+def design_tasks_of(tasks: list[DesignTask]) -> list[DesignOutcome]:
+    """``design_task`` of each of ``tasks``, in one task of the executor."""
+    return [design_task(t) for t in tasks]
 
 
 def crash_reason(exc: BaseException) -> str:
