@@ -125,7 +125,8 @@ def write_report(directory: Path, summary: dict, figures: dict[str, str]) -> dic
     paths."""
     directory.mkdir(parents=True, exist_ok=True)
     paths = {"html": directory / "index.html", "junit": directory / "junit.xml", "summary": directory / "summary.json"}
-    paths["summary"].write_text(json.dumps(summary, indent=1, allow_nan=False) + "\n")
+    # compact: an indent makes json use its pure-Python encoder, several times slower on a suite's summary
+    paths["summary"].write_text(json.dumps(summary, separators=(",", ":"), allow_nan=False) + "\n")
     paths["junit"].write_bytes(junit_xml(summary))
     paths["html"].write_text(render_html(summary, figures))
     return paths
