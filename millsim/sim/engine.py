@@ -111,6 +111,16 @@ class EngineArrays:
         return self.x, self.cs, self.bank, self.plant, self.n_stands
 
 
+def load_kernel() -> None:
+    """Load the compiled kernel now (from numba's cache, or compile it), by an advance of no periods with the
+    argument types of every advance: a process that will run many runs (a pool worker, as it starts) then does
+    not pay it, about a quarter of a second, inside its first run, whose engine time it would count."""
+    arrays = EngineArrays(1, 2)
+    rec = np.empty((1, 0, kernel.record_size(2) * arrays.width))
+    status, done = np.full(1, kernel.OK, dtype=np.int64), np.zeros(1, dtype=np.int64)
+    kernel.advance(*arrays.kernel_arrays(), np.zeros((0, 1, 1)), _ONE_COLUMN, 1e-3, 1, 0, 1, rec, status, done)
+
+
 def _held(row: np.ndarray, count: int) -> np.ndarray:
     """``row`` (1-D, contiguous, owned by the result from now on) seen as ``count`` identical read-only rows
     (stride 0, like ``np.broadcast_to``, whose checks cost more than the rest of a Block)."""

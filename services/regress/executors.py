@@ -18,7 +18,7 @@ DASK_CONNECT_TIMEOUT_S = 10
 
 class LocalPool:
     """A process pool over the local cores (spawned, so no thread of the parent is inherited). Each worker imports
-    the modules ``preload`` names as it starts (see ``_start_worker``)."""
+    the modules ``preload`` names as it starts (``module:function`` calls that function too; ``_start_worker``)."""
 
     def __init__(self, workers: int | None = None, preload: Sequence[str] = ()):
         if workers is not None and workers < 1:
@@ -51,7 +51,10 @@ def _start_worker(modules: tuple[str, ...]) -> None:
     regression's worker module takes half a second to import: its first tasks waited that long on both cores."""
     exit_without_teardown()
     for name in modules:
-        importlib.import_module(name)
+        module, _, function = name.partition(":")  # "module:function": import it, then call that function
+        loaded = importlib.import_module(module)
+        if function:
+            getattr(loaded, function)()
 
 
 class DaskCluster:

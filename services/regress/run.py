@@ -42,8 +42,9 @@ def regress(args: argparse.Namespace, executor=None) -> int:
     console = Console(stderr=True)
     timing = {}
     t0 = time.perf_counter()
-    # the pool's processes start first: they import the worker for most of a second, while this one loads the suite
-    preload = ("services.regress.worker",)
+    # the pool's processes start first: they import the worker and load the kernel (most of a second) while this
+    # one loads the suite, and a run's engine time is then the engine's alone
+    preload = ("services.regress.worker", "millsim.sim.engine:load_kernel")
     with nullcontext(executor) if executor else open_executor(args.dask, args.workers, preload) as runner:
         t_load = time.perf_counter()
         entries = load_suite(args.dirs)

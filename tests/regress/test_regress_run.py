@@ -146,3 +146,18 @@ def test_pool_and_cluster_give_identical_kpis(suite_dir, tmp_path, pool, cluster
     cluster_pids = {str(nanny.pid) for nanny in cluster.workers.values()}
     ran_on = {c["worker"].rsplit(":", 1)[1] for c in cases_by_key(by_dask).values()}
     assert ran_on and ran_on <= cluster_pids  # the runs really ran in the cluster's worker processes
+
+
+def _kernel_signatures(_) -> int:
+    from millsim.sim import kernel
+
+    return len(kernel.advance.signatures)
+
+
+def test_pool_workers_run_their_preloads_as_they_start():
+    """``module:function`` preloads are called: the kernel is loaded before any task advances a run (its engine
+    time is then the engine's alone); a plain module name is only imported."""
+    with LocalPool(1, preload=("services.regress.worker", "millsim.sim.engine:load_kernel")) as loaded:
+        assert loaded.submit(_kernel_signatures, None).result() == 1
+    with LocalPool(1, preload=("services.regress.worker",)) as imported:
+        assert imported.submit(_kernel_signatures, None).result() == 0

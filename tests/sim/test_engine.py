@@ -1,5 +1,9 @@
 """The compiled engine against things it did not write: the numpy reference rhs and scipy's solve_ivp."""
 
+import subprocess
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -117,3 +121,29 @@ def test_the_reference_peer_starts_its_controllers_fresh_or_goes_on_with_its_own
     first = integrate_reference(halves, dist[:100], controller=controller)
     second = integrate_reference(halves, dist[100:], controller=controller)
     np.testing.assert_allclose(np.concatenate((first, second)), integrate_reference(whole, dist), rtol=1e-9)
+
+
+def test_load_kernel_loads_the_specialisation_every_advance_runs():
+    """In a fresh interpreter: after load_kernel the kernel has one compiled signature, and a run alone and a
+    batch both advance on it (a second one would mean their first advance still paid a load or a compile)."""
+    probe = """
+import numpy as np
+from millsim.sim import kernel
+from millsim.sim.engine import load_kernel
+from millsim.batch_runner import RunRequest, run_together
+from millsim.runner import run_scenario
+from millsim.scenario import ControllerSet, load_scenario
+from millsim.schedule import load_schedule
+load_kernel()
+assert len(kernel.advance.signatures) == 1, kernel.advance.signatures
+scenario = load_scenario("schedules/scenarios/paper-fig5.yaml").model_copy(update={"duration_s": 0.05})
+schedule, pid = load_schedule("schedules/paper-table2.yaml"), ControllerSet(label="pid", default="pid")
+run_scenario(scenario, schedule, pid, 0)
+run_together([RunRequest(scenario, schedule, pid, seed) for seed in (0, 1)])
+assert len(kernel.advance.signatures) == 1, kernel.advance.signatures
+print("one")
+"""
+    root = Path(__file__).resolve().parents[2]
+    command = [sys.executable, "-c", probe]
+    out = subprocess.run(command, check=False, cwd=root, capture_output=True, text=True, timeout=300)  # asserted below
+    assert out.returncode == 0 and out.stdout.strip() == "one", out.stderr[-2000:]
