@@ -115,19 +115,7 @@ def judged_folded(case, run: FoldedRun, wall_s: float) -> CaseResult:
             traces = report_traces(run.traces)
     except Exception as exc:  # noqa: BLE001 - as run_case
         reason = crash_reason(exc)
-    return CaseResult(
-        case.scenario_name,
-        case.key,
-        case.controller_set.label,
-        case.seed,
-        status,
-        reason,
-        kpis if status == "ok" else None,
-        traces,
-        wall_s,
-        worker_name(),
-        run.engine_s,
-    )
+    return _case_result(case, status, reason, kpis if status == "ok" else None, traces, wall_s, run.engine_s)
 
 
 def judged(case, r: SimResult, wall_s: float, flow_stress_pa: np.ndarray) -> CaseResult:
@@ -142,6 +130,15 @@ def judged(case, r: SimResult, wall_s: float, flow_stress_pa: np.ndarray) -> Cas
         traces = decimated_traces(r) if case.keep_traces or status != "ok" else None
     except Exception as exc:  # noqa: BLE001 - as run_case
         reason = crash_reason(exc)
+    return _case_result(case, status, reason, kpis if status == "ok" else None, traces, wall_s, r.engine_s)
+
+
+def _crashed(case, exc: BaseException, wall_s: float) -> CaseResult:
+    return _case_result(case, "crashed", crash_reason(exc), None, None, wall_s)
+
+
+def _case_result(case, status: str, reason: str, kpis, traces, wall_s: float, engine_s: float = 0.0) -> CaseResult:
+    """What the parent gets back of a case: its identity, verdict, KPIs and traces, and where it ran."""
     return CaseResult(
         case.scenario_name,
         case.key,
@@ -149,26 +146,11 @@ def judged(case, r: SimResult, wall_s: float, flow_stress_pa: np.ndarray) -> Cas
         case.seed,
         status,
         reason,
-        kpis if status == "ok" else None,
+        kpis,
         traces,
         wall_s,
         worker_name(),
-        r.engine_s,
-    )
-
-
-def _crashed(case, exc: BaseException, wall_s: float) -> CaseResult:
-    return CaseResult(
-        case.scenario_name,
-        case.key,
-        case.controller_set.label,
-        case.seed,
-        "crashed",
-        crash_reason(exc),
-        None,
-        None,
-        wall_s,
-        worker_name(),
+        engine_s,
     )
 
 
