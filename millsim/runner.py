@@ -4,6 +4,7 @@
 with the same scenario, schedule, controller set and seed gives the same result wherever it runs.
 """
 
+import hashlib
 import pickle
 from collections.abc import Callable, Mapping
 from dataclasses import replace
@@ -17,6 +18,7 @@ from millsim.control.base import (
     design_controller,
     is_plant_wide,
 )
+from millsim.control.cache import remembered
 from millsim.control.coupled import coupled_model
 from millsim.control.plantwide import criterion_of, plant_controllers
 from millsim.errors import MillsimError, ScenarioError
@@ -62,25 +64,20 @@ def design_looper(
     return design_controller(name, isolated_model(isolated_looper(p, number)), options)
 
 
-# The looper models made in this process, by the segment's value: the design cache's key is the model itself,
-# so every design of a looper linearised its segment anew (complex-step Jacobians, about 1.5 ms), and the
-# regression's cases designed the same few segments hundreds of times. The model is a function of the
-# segment's value alone, so an entry is what the current code produces; bounded, as a server process lives long.
-_ISOLATED_MODELS: dict[bytes, LinearModel] = {}
-_ISOLATED_MODELS_MAX = 256
-
-
 def isolated_model(segment: MillParams) -> LinearModel:
-    """The paper's looper model (``looper_model``) of a two-stand ``segment`` at its trim."""
-    key = pickle.dumps(segment, protocol=pickle.HIGHEST_PROTOCOL)
-    model = _ISOLATED_MODELS.get(key)
-    if model is None:
-        if len(_ISOLATED_MODELS) >= _ISOLATED_MODELS_MAX:
-            _ISOLATED_MODELS.clear()
-        op = trim_mill(segment)
-        model = _ISOLATED_MODELS[key] = looper_model(segment, op.x, op.u)
-        for a in (model.A, model.B, model.D):
-            a.flags.writeable = False  # shared by every design of this segment: none may change it
+    """The paper's looper model (``looper_model``) of a two-stand ``segment`` at its trim, made once per process
+    for each segment's value: the design cache's key is the model itself, so every design of a looper would
+    linearise its segment anew (complex-step Jacobians, about 1.5 ms), and the regression designs the same few
+    segments hundreds of times."""
+    key = "isolated-model:" + hashlib.sha256(pickle.dumps(segment, protocol=pickle.HIGHEST_PROTOCOL)).hexdigest()
+    return remembered(key, lambda: _shared_model(segment))
+
+
+def _shared_model(segment: MillParams) -> LinearModel:
+    op = trim_mill(segment)
+    model = looper_model(segment, op.x, op.u)
+    for a in (model.A, model.B, model.D):
+        a.flags.writeable = False  # shared by every design of this segment: none may change it
     return model
 
 

@@ -68,9 +68,18 @@ def cached(
     return hit  # type: ignore[return-value]
 
 
+def remembered(key: str, compute: Callable[[], T]) -> T:
+    """``compute()``, kept in this process's memory only under ``key``: for what a design is made from, cheap
+    enough to make again in another process but asked for many times in one (a looper segment's linear model)."""
+    hit = _MEMORY.get(key)
+    if hit is None:
+        hit = _MEMORY[key] = compute()
+    return hit  # type: ignore[return-value]
+
+
 def forget_in_memory() -> None:
-    """Drop the designs this process holds (the disk cache stays): for a benchmark that times designing afresh
-    in one process, with ``MILLSIM_CACHE_DIR`` pointed at an empty folder."""
+    """Drop the designs (and what ``remembered`` keeps) this process holds; the disk cache stays: for a benchmark
+    that times designing afresh in one process, with ``MILLSIM_CACHE_DIR`` pointed at an empty folder."""
     _MEMORY.clear()
 
 
