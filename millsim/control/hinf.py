@@ -26,6 +26,10 @@ LMI_MARGIN = 1e-7
 # answer is distrusted (interior-point solutions violate constraints by about the solver tolerance).
 _CERTIFICATE_RTOL = 1e-3
 _ACCEPTED_STATUSES = (cp.OPTIMAL, cp.OPTIMAL_INACCURATE)
+# Clarabel on one thread: its default (a thread per core) changes the plant-wide designs with the core
+# count, so a baseline recorded on one machine would not hold on another; and on these small LMIs the
+# threads' start-up costs more than they save (the looper's mixed design solves 2.2x faster on one).
+_SOLVER_SETTINGS = {"CLARABEL": {"max_threads": 1}}
 
 
 @dataclass(frozen=True)
@@ -240,7 +244,7 @@ def _band(plant, X, W, band):
 def solve_problem(problem, solver, stage):
     """Solve and return the status, or raise a one-line SynthesisError."""
     try:
-        problem.solve(solver=solver)
+        problem.solve(solver=solver, **_SOLVER_SETTINGS.get(solver.upper(), {}))
     except cp.SolverError as error:
         first_line = str(error).splitlines()[0]
         raise SynthesisError(f"{stage}: solver {solver} failed: {first_line}") from error
