@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import cvxpy as cp
 import numpy as np
 
+from millsim.control.cache import content_key, remembered
 from millsim.control.norms import hinf_norm
 from millsim.control.structure import BlockStructure
 from millsim.errors import SynthesisError
@@ -255,8 +256,15 @@ def solve_problem(problem, solver, stage):
 
 def minimise_rho(plant, solver, structure=None, band=None):
     """``rho*`` of Lemma 1: the square of the optimal index gamma* of eq (20), for feedbacks of ``structure``
-    (every state and input by default) with their poles in ``band`` (anywhere by default)."""
-    X, W = (structure or BlockStructure.full(*plant[1].shape)).variables()
+    (every state and input by default) with their poles in ``band`` (anywhere by default). Solved once per
+    process for each: an H-infinity and a mixed design of one looper both start from the same one."""
+    structure = structure or BlockStructure.full(*plant[1].shape)
+    key = content_key(f"rho*|{solver}|{structure}|{band}", plant)
+    return remembered(key, lambda: _solve_rho(plant, solver, structure, band))
+
+
+def _solve_rho(plant, solver, structure, band):
+    X, W = structure.variables()
     rho = cp.Variable()
     problem = cp.Problem(cp.Minimize(rho), lemma1_constraints(plant, X, W, rho) + _band(plant, X, W, band))
     solve_problem(problem, solver, "Lemma 1 min rho")
