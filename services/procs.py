@@ -22,6 +22,7 @@ import os
 import signal
 import sys
 import time
+import types
 from collections.abc import Callable
 from contextlib import contextmanager
 
@@ -91,7 +92,7 @@ def _new_pool(workers: int, initializer, initargs) -> cf.ProcessPoolExecutor:
         workers, mp_context=SPAWN, initializer=_child_init, initargs=(os.getpid(), initializer, initargs)
     )
     # a submit starts one process while none is idle: these start them all, from this thread
-    with _inherited_environment(POOL_ENVIRONMENT):
+    with _inherited_environment(POOL_ENVIRONMENT), _main_module_hidden():
         for _ in range(workers):
             pool.submit(_started, 0)
     return pool
@@ -108,6 +109,21 @@ def _inherited_environment(values: dict[str, str]):
     finally:
         for k in added:
             os.environ.pop(k, None)
+
+
+@contextmanager
+def _main_module_hidden():
+    """A bare ``__main__`` while children are spawned, so they do not run the parent's main script again. A spawned
+    child re-runs it (as ``__mp_main__``) before its first task, for functions defined there; the pools here run
+    only functions of named modules, and a regression worker re-ran ``millsim`` (``services.cli``: 0.1 s of imports
+    it never uses) or a benchmark's whole script (0.3 s) before its first task. Only the spawner thread spawns, and
+    for milliseconds; a task that pickles a function of ``__main__`` meanwhile would not find it."""
+    main = sys.modules["__main__"]
+    sys.modules["__main__"] = types.ModuleType("__main__")
+    try:
+        yield
+    finally:
+        sys.modules["__main__"] = main
 
 
 def pool_processes(pool: cf.ProcessPoolExecutor) -> list:
