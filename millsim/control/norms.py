@@ -8,7 +8,6 @@ what the synthesis in :mod:`millsim.control.hinf` promises, so it must not share
 """
 
 import numpy as np
-import scipy.linalg
 
 from millsim.errors import SynthesisError
 
@@ -135,6 +134,8 @@ def h2_norm(A, B, C):
     >>> round(h2_norm([[-2.0]], [[1.0]], [[1.0]]), 6)  # integral of exp(-4 t) is 1/4
     0.5
     """
+    import scipy.linalg  # 0.17 s to import: a pool worker whose designs are all in the design cache never needs it
+
     A, B, C, _ = _as_system(A, B, C, None)
     _require_hurwitz(A)
     gramian = scipy.linalg.solve_continuous_lyapunov(A, -B @ B.T)
