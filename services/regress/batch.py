@@ -7,8 +7,9 @@ a mill (the same schedule, looper, options, control period, substeps and recordi
 under every controller set, and the scenarios of one schedule) run together on one ``BatchSimulation``, up to
 ``MAX_BATCH_CASES`` at a time (``worker.run_cases``, ``millsim.batch_runner.fold_together``), each with its own
 controllers, disturbances and events and the result it has alone; a case that changes coil runs alone. A batch is
-submitted as soon as all its designs are in the cache, so the workers never tune the same PID twice and the
-cores stay busy while a long tuning runs. When the last case of a scenario is back, its figure is drawn here
+ready once all its designs are in the cache, and the longest ready batch is submitted whenever a worker is about to
+free up, so the workers never tune the same PID twice, the cores stay busy while a long tuning runs, and the workers
+finish together. When the last case of a scenario is back, its figure is drawn here
 (``svg``: milliseconds), while the workers run on. Results come back in case order whatever the executor.
 """
 
@@ -127,15 +128,20 @@ class _Batch:
         for c in cases:
             self.left_in_scenario[c.scenario_name] = self.left_in_scenario.get(c.scenario_name, 0) + 1
         self.pending = {}
+        self.ready: list[int] = []  # batches whose designs are all in the cache, not yet submitted
+        # a task for each worker and one queued behind them: a worker that finishes never waits for this process
+        self.in_flight = max(1, executor.workers) + 1
 
     def run(self) -> None:
         for keys in _design_groups(self.designs):
             self.pending[self.executor.submit(design_tasks_of, [self.designs[k] for k in keys])] = ("design", keys)
-        self._submit_ready(None)
+        self._mark_ready(None)
+        self._submit_ready()
         while self.pending:
             for future in self.executor.wait_any(self.pending):
                 kind, ref = self.pending.pop(future)
                 {"design": self._on_designs, "batch": self._on_batch}[kind](future, ref)
+            self._submit_ready()
 
     def _on_designs(self, future, keys: list[tuple]) -> None:
         for key, d in zip(keys, _design_outcomes(future, [self.designs[k] for k in keys])):
@@ -146,19 +152,25 @@ class _Batch:
                 len(self.designs),
                 f"{d.controller} looper {d.number} ({d.schedule_name})",
             )
-            self._submit_ready(key)
+            self._mark_ready(key)
 
-    def _submit_ready(self, finished) -> None:
-        """Submit the batches whose last missing design is ``finished`` (None: those that need none), longest first."""
-        ready = []
+    def _mark_ready(self, finished) -> None:
+        """Note the batches whose last missing design is ``finished`` (None: those that need none) as ready."""
         for g, missing in enumerate(self.waiting):
             if finished is not None and finished in missing:
                 missing.discard(finished)
                 if not missing:
-                    ready.append(g)
+                    self.ready.append(g)
             elif finished is None and not missing:
-                ready.append(g)
-        for g in sorted(ready, key=lambda g: -sum(_cost(self.cases[i]) for i in self.batches[g])):
+                self.ready.append(g)
+
+    def _submit_ready(self) -> None:
+        """Submit ready batches, the longest first, while fewer than ``in_flight`` tasks are out. Held here rather
+        than queued on the executor, the longest batch ready when a worker frees up goes next: queued as their
+        designs came back, the longest ones went last and one worker ran on alone at the end."""
+        self.ready.sort(key=lambda g: sum(_cost(self.cases[i]) for i in self.batches[g]))
+        while self.ready and len(self.pending) < self.in_flight:
+            g = self.ready.pop()
             task = [self.cases[i] for i in self.batches[g]]
             self.pending[self.executor.submit(run_cases, task)] = ("batch", g)
 
