@@ -8,6 +8,7 @@ their phase when they start at t = 1 s). Events happen at ``time_s``: setpoint s
 and faults. Noise is seeded per channel from the scenario seed, so a run is reproducible wherever it runs.
 """
 
+from collections.abc import Callable
 from pathlib import Path
 from typing import Annotated, Literal
 
@@ -26,7 +27,7 @@ from millsim.control.base import check_controller_name
 from millsim.documents import read_yaml
 from millsim.errors import MillsimError, ScenarioError, shown
 from millsim.fields import AngleDeg, Bool, DurationS, LooperKey, LooperNumber, Seed, TensionMpa, Text, TimeS, bounds
-from millsim.schedule import load_schedule
+from millsim.schedule import Schedule, load_schedule
 from millsim.sim.slots import MAX_DELAY_PERIODS
 from millsim.validation import validate_document
 
@@ -283,13 +284,16 @@ def load_scenario(path: str | Path) -> Scenario:
     return parse_scenario(read_yaml(path, "scenario", ScenarioError))
 
 
-def load_coil_schedules(scenario: Scenario, scenario_path: Path | None, schedules_dir: Path | None = None) -> dict:
+def load_coil_schedules(
+    scenario: Scenario,
+    scenario_path: Path | None,
+    schedules_dir: Path | None = None,
+    load: Callable[[Path], Schedule] = load_schedule,
+) -> dict:
     """The schedules of the scenario's coil-change events by name, each looked up where the scenario's own
-    schedule would be (``resolve_schedule_path``)."""
+    schedule would be (``resolve_schedule_path``) and read by ``load``."""
     return {
-        name: load_schedule(
-            resolve_schedule_path(scenario.model_copy(update={"schedule": name}), scenario_path, schedules_dir)
-        )
+        name: load(resolve_schedule_path(scenario.model_copy(update={"schedule": name}), scenario_path, schedules_dir))
         for name in scenario.coil_change_schedules()
     }
 

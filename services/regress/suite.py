@@ -5,6 +5,7 @@ its own entry in the report and the rest of the batch still runs.
 """
 
 import re
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -73,8 +74,9 @@ def load_suite(dirs: list[str | Path]) -> list[SuiteScenario]:
     """Every scenario of the suite, in file order; a second file using a taken name is an error entry."""
     entries: list[SuiteScenario] = []
     seen: dict[str, Path] = {}
+    schedules = ScheduleFiles()
     for path in scenario_files(dirs):
-        entry = load_entry(path)
+        entry = load_entry(path, schedules.load)
         if entry.name in seen:
             entry = SuiteScenario(entry.name, path, error=f"name: '{entry.name}' is already used by {seen[entry.name]}")
         else:
@@ -83,17 +85,32 @@ def load_suite(dirs: list[str | Path]) -> list[SuiteScenario]:
     return entries
 
 
-def load_entry(path: Path) -> SuiteScenario:
-    """A scenario file and its schedules, each looked up next to it, in the folder above, then among the shipped
-    schedules."""
+class ScheduleFiles:
+    """Schedule files read once each: the shipped suite's 27 scenarios roll four schedules, and reading and
+    validating a schedule was most of the time the suite took to load (while the pool's workers start)."""
+
+    def __init__(self):
+        self._by_path: dict[Path, Schedule] = {}
+
+    def load(self, path: Path) -> Schedule:
+        """``load_schedule(path)``, read only the first time (schedules are frozen, so the scenarios share one)."""
+        key = path.resolve()
+        if key not in self._by_path:
+            self._by_path[key] = load_schedule(path)
+        return self._by_path[key]
+
+
+def load_entry(path: Path, load: Callable[[Path], Schedule] = load_schedule) -> SuiteScenario:
+    """A scenario file and its schedules (read by ``load``), each looked up next to it, in the folder above, then
+    among the shipped schedules."""
     try:
         scenario = load_scenario(path)
         if not SAFE_NAME.match(scenario.name):
             raise MillsimError(
                 f"name: '{scenario.name}' must be letters, digits, '.', '_' or '-' (it names the baseline file)"
             )
-        schedule = load_schedule(resolve_schedule_path(scenario, path.resolve(), SCHEDULES_DIR))
-        coils = load_coil_schedules(scenario, path.resolve(), SCHEDULES_DIR)
+        schedule = load(resolve_schedule_path(scenario, path.resolve(), SCHEDULES_DIR))
+        coils = load_coil_schedules(scenario, path.resolve(), SCHEDULES_DIR, load)
     except MillsimError as exc:
         return SuiteScenario(path.stem, path, error=str(exc))
     return SuiteScenario(scenario.name, path, scenario, schedule, coils)
