@@ -79,12 +79,7 @@ TEMPLATE = r"""<!doctype html>
 <details {% if open %}open{% endif %}><summary><b>{{ case.key }}</b> <span class="badge {{ case.status }}">{{ case.status|upper }}</span>
  <small>{{ "%.2f"|format(case.wall_s) }} s on {{ case.worker }}</small> {% if case.reason %}&mdash; {{ case.reason }}{% endif %}</summary>
 {% if case.kpis %}
-<table><tr><th>looper</th>{% for k in columns %}<th>{{ k }}</th>{% endfor %}</tr>
-{% for number, row in case.kpis.items() %}<tr><td>{{ number }}</td>
- {% for k in columns %}{% set cell = row.get(k) %}
- <td class="{{ cell.verdict if cell else '' }}">{% if cell %}{{ num(cell.value) }}{% if cell.change_pct is not none and cell.verdict != "ok" %}<br><small>{{ pct(cell.change_pct) }}</small>{% endif %}{% endif %}</td>
- {% endfor %}</tr>{% endfor %}
-</table>
+{{ kpi_table(case.kpis) }}
 {% endif %}
 </details>
 {% endfor %}
@@ -101,6 +96,27 @@ def _num(v) -> str:
 
 def _pct(v) -> str:
     return "" if v is None else f"{v:+.1f} %"
+
+
+def _kpi_table(kpis: dict) -> markupsafe.Markup:
+    """A case's KPI table: a row per looper, a cell per gated column with its verdict's class and, where it moved
+    beyond its tolerance, the change. Built here rather than in the template: its cells are most of the page, and
+    the template's loops over them were most of the time the report took after the last run."""
+    esc = markupsafe.escape
+    head = "".join(f"<th>{esc(k)}</th>" for k in GATED_COLUMNS)
+    rows = []
+    for number, row in kpis.items():
+        cells = []
+        for k in GATED_COLUMNS:
+            cell = row.get(k)
+            if not cell:
+                cells.append('<td class=""></td>')
+                continue
+            moved = cell["change_pct"] is not None and cell["verdict"] != "ok"
+            change = f"<br><small>{esc(_pct(cell['change_pct']))}</small>" if moved else ""
+            cells.append(f'<td class="{esc(cell["verdict"])}">{esc(_num(cell["value"]))}{change}</td>')
+        rows.append(f"<tr><td>{esc(number)}</td>{''.join(cells)}</tr>")
+    return markupsafe.Markup(f"<table><tr><th>looper</th>{head}</tr>\n{''.join(rows)}\n</table>")
 
 
 def _regressions(summary: dict) -> list[dict]:
@@ -128,11 +144,11 @@ def _worst(scenario: dict) -> dict | None:
 
 
 _ENV = jinja2.Environment(autoescape=True, undefined=jinja2.StrictUndefined, trim_blocks=True, lstrip_blocks=True)
-_ENV.globals.update(num=_num, pct=_pct, worst=_worst, all_regressions=_regressions)
+_ENV.globals.update(num=_num, pct=_pct, worst=_worst, all_regressions=_regressions, kpi_table=_kpi_table)
 _TEMPLATE = _ENV.from_string(TEMPLATE)
 
 
 def render_html(summary: dict, figures_svg: dict[str, str]) -> str:
     """The report; the figures are SVG this package drew (``svg``), inserted as markup, not as text."""
     figures = {name: markupsafe.Markup(svg) for name, svg in figures_svg.items()}
-    return _TEMPLATE.render(s=summary, c=summary["counts"], figures=figures, columns=GATED_COLUMNS)
+    return _TEMPLATE.render(s=summary, c=summary["counts"], figures=figures)
