@@ -192,7 +192,10 @@ def polyline(
     keep = np.isfinite(x) & np.isfinite(y)
     x, y = x[keep], y[keep]
     stride = max(1, -(-x.size // points))
-    # Python floats (the same values) format several times faster than numpy scalars
-    vertices = " ".join(f"{a:.1f},{b:.1f}" for a, b in zip(x[::stride].tolist(), y[::stride].tolist()))
+    xy = np.empty(2 * x[::stride].size)
+    xy[0::2], xy[1::2] = x[::stride], y[::stride]
+    # one %-format of every vertex at once: twice as fast as a formatted string per vertex (and numpy scalars
+    # format several times slower than Python floats); the regression draws 1400 traces as its scenarios complete
+    vertices = ("%.1f,%.1f " * (xy.size // 2) % tuple(xy.tolist()))[:-1]
     dashed = f' stroke-dasharray="{dash}"' if dash else ""
     return f'<polyline points="{vertices}" fill="none" stroke="{colour}" stroke-width="{width}"{dashed}/>'
