@@ -17,7 +17,7 @@ functions of the linear model, the options and the code, so they are cached by c
 import json
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field, replace
-from functools import cached_property
+from functools import cached_property, lru_cache
 from types import MappingProxyType
 
 import numpy as np
@@ -230,9 +230,16 @@ def design_controller(
             f"controller: '{name}' is a plant-wide design of every looper together, not of one looper's model "
             "(millsim.runner.design_loopers designs it for a mill)"
         )
-    text = f"{name}|{json.dumps(asdict(options), sort_keys=True)}"
+    text = f"{name}|{options_text(options)}"
     key = content_key(text, (model.A, model.B, model.D))
     return cached("controller", key, lambda: replace(DESIGNERS[name](model, options), name=name), to_doc, from_doc)
+
+
+@lru_cache(maxsize=64)
+def options_text(options: ControllerOptions) -> str:
+    """``options`` as the canonical JSON a design's cache key names them by, made once per value: ``asdict`` copies
+    every nested tuple of the weights, a tenth of the time a warm design cache takes to find a design."""
+    return json.dumps(asdict(options), sort_keys=True)
 
 
 def to_doc(c: LooperController) -> dict:

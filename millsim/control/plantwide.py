@@ -21,7 +21,6 @@ block of it, and a sliding (``ismc-``) looper's surface integrates its own block
 design's does. What is certified is the mill with every looper under the design.
 """
 
-import json
 import time
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
@@ -33,6 +32,7 @@ from millsim.control.base import (
     ControllerOptions,
     LooperController,
     is_plant_wide,
+    options_text,
     performance_weights,
 )
 from millsim.control.cache import cached, content_key
@@ -82,7 +82,7 @@ def design_plant(coupled: CoupledModel, criterion: str, options: ControllerOptio
         raise SynthesisError(
             f"plant-wide design: unknown criterion '{criterion}'; expected one of {', '.join(_CRITERIA)}"
         )
-    text = f"plant|{criterion}|{json.dumps(asdict(options), sort_keys=True)}"
+    text = f"plant|{criterion}|{options_text(options)}"
     model = coupled.model
     key = content_key(text, (model.A, model.B, model.D))
     return cached("plant", key, lambda: _synthesize(coupled, criterion, options), _to_doc, _from_doc)
