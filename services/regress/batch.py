@@ -21,7 +21,7 @@ from millsim.control.base import is_plant_wide
 from millsim.control.pid import PID_SCHEMES
 from millsim.control.plantwide import criterion_of
 from millsim.runner import scenario_options
-from millsim.schedule import schedule_hash, to_params
+from millsim.schedule import Schedule, schedule_hash, to_params
 from services.regress.results import CaseResult, DesignOutcome
 from services.regress.suite import Case
 from services.regress.svg import scenario_figure_svg
@@ -78,23 +78,31 @@ def _design_needs(cases: list[Case]) -> list[dict[tuple, DesignTask]]:
 MAX_BATCH_CASES = 48
 
 
-def batch_key(case: Case) -> tuple | None:
-    """What a case must share with others to run in their batch (None: it runs alone, a coil change): the mill and
-    the engine's settings. Controller sets may differ: each member has its own controllers, and the cases of one
-    scenario and seed under different controllers then share their disturbances (``batch_runner._stacked``)."""
+def batch_key(case: Case, digest: Callable[[Schedule], str] = schedule_hash) -> tuple | None:
+    """What a case must share with others to run in their batch (None: it runs alone, a coil change): the mill
+    (its schedule's ``digest``) and the engine's settings. Controller sets may differ: each member has its own
+    controllers, and the cases of one scenario and seed under different controllers then share their disturbances
+    (``batch_runner._stacked``)."""
     s = case.scenario
     if s.coil_change_schedules():
         return None
     engine = (s.control_period_s, s.substeps, s.record_every)
-    return (schedule_hash(case.schedule), s.looper, case.options, *engine)
+    return (digest(case.schedule), s.looper, case.options, *engine)
 
 
 def case_batches(cases: list[Case]) -> list[list[int]]:
     """The cases' indices grouped by ``batch_key`` (each coil change alone), in order of first appearance, cut
     into batches of at most ``MAX_BATCH_CASES`` that keep the cases of one scenario and seed together."""
+    digests: dict[int, str] = {}  # by schedule object: the suite's cases share a handful (suite.ScheduleFiles)
+
+    def digest(schedule: Schedule) -> str:
+        if id(schedule) not in digests:
+            digests[id(schedule)] = schedule_hash(schedule)
+        return digests[id(schedule)]
+
     groups: dict = {}
     for i, case in enumerate(cases):
-        key = batch_key(case)
+        key = batch_key(case, digest)
         groups.setdefault(("alone", i) if key is None else key, []).append(i)
     return [batch for group in groups.values() for batch in _cut(cases, group)]
 
@@ -131,6 +139,7 @@ class _Batch:
     def __init__(self, cases: list[Case], executor, note: Progress, figures: bool):
         self.cases, self.executor, self.note, self.want_figures = cases, executor, note, figures
         self.batches = case_batches(cases)
+        self.costs = [sum(_cost(cases[i]) for i in b) for b in self.batches]
         needs = _design_needs(cases)
         self.designs = {k: t for n in needs for k, t in n.items()}
         self.waiting = [set().union(*(needs[i] for i in b)) for b in self.batches]
@@ -183,7 +192,7 @@ class _Batch:
         """Submit ready batches, the longest first, while fewer than ``in_flight`` tasks are out. Held here rather
         than queued on the executor, the longest batch ready when a worker frees up goes next: queued as their
         designs came back, the longest ones went last and one worker ran on alone at the end."""
-        self.ready.sort(key=lambda g: sum(_cost(self.cases[i]) for i in self.batches[g]))
+        self.ready.sort(key=self.costs.__getitem__)
         while self.ready and len(self.pending) < self.in_flight:
             g = self.ready.pop()
             task = [self.cases[i] for i in self.batches[g]]
