@@ -126,8 +126,11 @@ class TogetherRuns:
         designs: dict[tuple, list] = {}  # runs that share a mill and a controller set share its designs
         mills: dict[tuple, tuple[MillParams, OperatingPoint]] = {}  # params are never changed in place
         shared: dict[tuple, DisturbanceTable] = {}
+        digests: dict[int, str] = {}  # by schedule object: a batch's requests share one or two
         for r in requests:
-            where = (schedule_hash(r.schedule), r.scenario.looper)  # what build_mill builds from
+            if id(r.schedule) not in digests:
+                digests[id(r.schedule)] = schedule_hash(r.schedule)
+            where = (digests[id(r.schedule)], r.scenario.looper)  # what build_mill builds from
             if where not in mills:
                 p = build_mill(r.scenario, r.schedule)
                 mills[where] = p, trim_mill(p)
