@@ -154,14 +154,15 @@ def _case_result(case, status: str, reason: str, kpis, traces, wall_s: float, en
     )
 
 
-def design_task(task: DesignTask) -> DesignOutcome:
+def design_task(task: DesignTask, mills: dict | None = None) -> DesignOutcome:
     """Design one looper controller (for a plant-wide name, every looper's) into the disk cache
-    (``MILLSIM_CACHE_DIR``) the case workers read, with the options and the speed cascade their runs design with."""
+    (``MILLSIM_CACHE_DIR``) the case workers read, with the options and the speed cascade their runs design with;
+    ``mills`` keeps the mills built so far (``_mill_of``)."""
     t0 = time.perf_counter()
     error = ""
     try:
         scenario = task.scenario
-        p = build_mill(scenario, task.schedule)
+        p = _mill_of(task, {} if mills is None else mills)
         options = scenario_options(scenario, task.options)
         design_looper(p, task.number, task.controller, options, scenario.speed_cascade)
     except Exception as exc:  # noqa: BLE001 - the cases that need this design will fail with the same reason, in the report
@@ -170,8 +171,19 @@ def design_task(task: DesignTask) -> DesignOutcome:
 
 
 def design_tasks_of(tasks: list[DesignTask]) -> list[DesignOutcome]:
-    """``design_task`` of each of ``tasks``, in one task of the executor."""
-    return [design_task(t) for t in tasks]
+    """``design_task`` of each of ``tasks``, in one task of the executor, each mill built once."""
+    mills: dict = {}
+    return [design_task(t, mills) for t in tasks]
+
+
+def _mill_of(task: DesignTask, mills: dict):
+    """``build_mill`` of the task's scenario and schedule, once per schedule object and looper in ``mills``: the
+    designs of a mill go out in one task, and sharing their schedule, they trimmed it once each, a fifth of the
+    time a warm design cache took to find them. A mill is never changed in place."""
+    key = (id(task.schedule), task.scenario.looper)
+    if key not in mills:
+        mills[key] = build_mill(task.scenario, task.schedule)
+    return mills[key]
 
 
 def crash_reason(exc: BaseException) -> str:
