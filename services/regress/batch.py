@@ -148,6 +148,7 @@ class _Batch:
         self.figures: dict[str, str] = {}
         self.figure_errors: dict[str, str] = {}
         self.plots_done = 0
+        self.runs_done = 0
         self.left_in_scenario: dict[str, int] = {}
         for c in cases:
             self.left_in_scenario[c.scenario_name] = self.left_in_scenario.get(c.scenario_name, 0) + 1
@@ -204,9 +205,8 @@ class _Batch:
         for i, result in zip(indices, results):
             case = self.cases[i]
             self.results[i] = result
-            self.note(
-                "runs", sum(r is not None for r in self.results), len(self.cases), f"{case.scenario_name} {case.key}"
-            )
+            self.runs_done += 1
+            self.note("runs", self.runs_done, len(self.cases), f"{case.scenario_name} {case.key}")
             self.left_in_scenario[case.scenario_name] -= 1
             if self.want_figures and self.left_in_scenario[case.scenario_name] == 0:
                 self._draw(case)
