@@ -7,8 +7,9 @@ a mill (the same schedule, looper, options, control period, substeps and recordi
 under every controller set, and the scenarios of one schedule) run together on one ``BatchSimulation``, up to
 ``MAX_BATCH_CASES`` at a time (``worker.run_cases``, ``millsim.batch_runner.fold_together``), each with its own
 controllers, disturbances and events and the result it has alone; a case that changes coil runs alone. A batch is
-submitted as soon as all its designs are in the cache, so the workers never tune the same PID twice and the
-cores stay busy while a long tuning runs. When the last case of a scenario is back, its figure is drawn here
+ready once all its designs are in the cache, and the longest ready batch is submitted whenever a worker is about to
+free up, so the workers never tune the same PID twice, the cores stay busy while a long tuning runs, and the workers
+finish together. When the last case of a scenario is back, its figure is drawn here
 (``svg``: milliseconds), while the workers run on. Results come back in case order whatever the executor.
 """
 
@@ -20,7 +21,7 @@ from millsim.control.base import is_plant_wide
 from millsim.control.pid import PID_SCHEMES
 from millsim.control.plantwide import criterion_of
 from millsim.runner import scenario_options
-from millsim.schedule import schedule_hash, to_params
+from millsim.schedule import Schedule, schedule_hash, to_params
 from services.regress.results import CaseResult, DesignOutcome
 from services.regress.suite import Case
 from services.regress.svg import scenario_figure_svg
@@ -48,12 +49,27 @@ def design_tasks(case: Case) -> dict[tuple, DesignTask]:
     tasks = {}
     for schedule in (case.schedule, *case.coil_schedules.values()):
         numbers = [scenario.looper] if scenario.looper is not None else to_params(schedule).looper_numbers
+        digest = schedule_hash(schedule)
         for n in numbers:
             name = case.controller_set.for_looper(n)
             which = ("plant", criterion_of([name]), scenario.speed_cascade) if is_plant_wide(name) else (n, name)
-            key = (schedule_hash(schedule), scenario.looper, *which, options)
+            key = (digest, scenario.looper, *which, options)
             tasks.setdefault(key, DesignTask(scenario, schedule, n, name, options))
     return tasks
+
+
+def _design_needs(cases: list[Case]) -> list[dict[tuple, DesignTask]]:
+    """``design_tasks`` of each case, found once for the seeds of a scenario under one controller set (they need the
+    same designs): finding them trims the mill, and the suite's 272 cases took a tenth of a second of this process
+    while the pool's workers were starting."""
+    found: dict[tuple, dict[tuple, DesignTask]] = {}
+    needs = []
+    for c in cases:
+        same = (id(c.scenario), id(c.schedule), c.controller_set.model_dump_json(), c.options)
+        if same not in found:
+            found[same] = design_tasks(c)
+        needs.append(found[same])
+    return needs
 
 
 # A batch holds at most this many cases: the cases of a mill under every controller set are a few hundred
@@ -62,23 +78,31 @@ def design_tasks(case: Case) -> dict[tuple, DesignTask]:
 MAX_BATCH_CASES = 48
 
 
-def batch_key(case: Case) -> tuple | None:
-    """What a case must share with others to run in their batch (None: it runs alone, a coil change): the mill and
-    the engine's settings. Controller sets may differ: each member has its own controllers, and the cases of one
-    scenario and seed under different controllers then share their disturbances (``batch_runner._stacked``)."""
+def batch_key(case: Case, digest: Callable[[Schedule], str] = schedule_hash) -> tuple | None:
+    """What a case must share with others to run in their batch (None: it runs alone, a coil change): the mill
+    (its schedule's ``digest``) and the engine's settings. Controller sets may differ: each member has its own
+    controllers, and the cases of one scenario and seed under different controllers then share their disturbances
+    (``batch_runner._stacked``)."""
     s = case.scenario
     if s.coil_change_schedules():
         return None
     engine = (s.control_period_s, s.substeps, s.record_every)
-    return (schedule_hash(case.schedule), s.looper, case.options, *engine)
+    return (digest(case.schedule), s.looper, case.options, *engine)
 
 
 def case_batches(cases: list[Case]) -> list[list[int]]:
     """The cases' indices grouped by ``batch_key`` (each coil change alone), in order of first appearance, cut
     into batches of at most ``MAX_BATCH_CASES`` that keep the cases of one scenario and seed together."""
+    digests: dict[int, str] = {}  # by schedule object: the suite's cases share a handful (suite.ScheduleFiles)
+
+    def digest(schedule: Schedule) -> str:
+        if id(schedule) not in digests:
+            digests[id(schedule)] = schedule_hash(schedule)
+        return digests[id(schedule)]
+
     groups: dict = {}
     for i, case in enumerate(cases):
-        key = batch_key(case)
+        key = batch_key(case, digest)
         groups.setdefault(("alone", i) if key is None else key, []).append(i)
     return [batch for group in groups.values() for batch in _cut(cases, group)]
 
@@ -115,7 +139,8 @@ class _Batch:
     def __init__(self, cases: list[Case], executor, note: Progress, figures: bool):
         self.cases, self.executor, self.note, self.want_figures = cases, executor, note, figures
         self.batches = case_batches(cases)
-        needs = [design_tasks(c) for c in cases]
+        self.costs = [sum(_cost(cases[i]) for i in b) for b in self.batches]
+        needs = _design_needs(cases)
         self.designs = {k: t for n in needs for k, t in n.items()}
         self.waiting = [set().union(*(needs[i] for i in b)) for b in self.batches]
         self.results: list[CaseResult | None] = [None] * len(cases)
@@ -123,19 +148,25 @@ class _Batch:
         self.figures: dict[str, str] = {}
         self.figure_errors: dict[str, str] = {}
         self.plots_done = 0
+        self.runs_done = 0
         self.left_in_scenario: dict[str, int] = {}
         for c in cases:
             self.left_in_scenario[c.scenario_name] = self.left_in_scenario.get(c.scenario_name, 0) + 1
         self.pending = {}
+        self.ready: list[int] = []  # batches whose designs are all in the cache, not yet submitted
+        # a task for each worker and one queued behind them: a worker that finishes never waits for this process
+        self.in_flight = max(1, executor.workers) + 1
 
     def run(self) -> None:
         for keys in _design_groups(self.designs):
             self.pending[self.executor.submit(design_tasks_of, [self.designs[k] for k in keys])] = ("design", keys)
-        self._submit_ready(None)
+        self._mark_ready(None)
+        self._submit_ready()
         while self.pending:
             for future in self.executor.wait_any(self.pending):
                 kind, ref = self.pending.pop(future)
                 {"design": self._on_designs, "batch": self._on_batch}[kind](future, ref)
+            self._submit_ready()
 
     def _on_designs(self, future, keys: list[tuple]) -> None:
         for key, d in zip(keys, _design_outcomes(future, [self.designs[k] for k in keys])):
@@ -146,19 +177,25 @@ class _Batch:
                 len(self.designs),
                 f"{d.controller} looper {d.number} ({d.schedule_name})",
             )
-            self._submit_ready(key)
+            self._mark_ready(key)
 
-    def _submit_ready(self, finished) -> None:
-        """Submit the batches whose last missing design is ``finished`` (None: those that need none), longest first."""
-        ready = []
+    def _mark_ready(self, finished) -> None:
+        """Note the batches whose last missing design is ``finished`` (None: those that need none) as ready."""
         for g, missing in enumerate(self.waiting):
             if finished is not None and finished in missing:
                 missing.discard(finished)
                 if not missing:
-                    ready.append(g)
+                    self.ready.append(g)
             elif finished is None and not missing:
-                ready.append(g)
-        for g in sorted(ready, key=lambda g: -sum(_cost(self.cases[i]) for i in self.batches[g])):
+                self.ready.append(g)
+
+    def _submit_ready(self) -> None:
+        """Submit ready batches, the longest first, while fewer than ``in_flight`` tasks are out. Held here rather
+        than queued on the executor, the longest batch ready when a worker frees up goes next: queued as their
+        designs came back, the longest ones went last and one worker ran on alone at the end."""
+        self.ready.sort(key=self.costs.__getitem__)
+        while self.ready and len(self.pending) < self.in_flight:
+            g = self.ready.pop()
             task = [self.cases[i] for i in self.batches[g]]
             self.pending[self.executor.submit(run_cases, task)] = ("batch", g)
 
@@ -168,9 +205,8 @@ class _Batch:
         for i, result in zip(indices, results):
             case = self.cases[i]
             self.results[i] = result
-            self.note(
-                "runs", sum(r is not None for r in self.results), len(self.cases), f"{case.scenario_name} {case.key}"
-            )
+            self.runs_done += 1
+            self.note("runs", self.runs_done, len(self.cases), f"{case.scenario_name} {case.key}")
             self.left_in_scenario[case.scenario_name] -= 1
             if self.want_figures and self.left_in_scenario[case.scenario_name] == 0:
                 self._draw(case)
