@@ -34,7 +34,7 @@ from millsim.runner import (
     scenario_options,
 )
 from millsim.scenario import ControllerSet, Event, Scenario
-from millsim.schedule import Schedule, schedule_hash
+from millsim.schedule import Schedule, hashed_once
 from millsim.signals import DisturbanceBatch, DisturbanceTable
 from millsim.sim import kernel
 from millsim.sim.batch import BatchMember, BatchSimulation, LaneBlock
@@ -126,11 +126,9 @@ class TogetherRuns:
         designs: dict[tuple, list] = {}  # runs that share a mill and a controller set share its designs
         mills: dict[tuple, tuple[MillParams, OperatingPoint]] = {}  # params are never changed in place
         shared: dict[tuple, DisturbanceTable] = {}
-        digests: dict[int, str] = {}  # by schedule object: a batch's requests share one or two
+        digest = hashed_once()  # a batch's requests share one or two schedules
         for r in requests:
-            if id(r.schedule) not in digests:
-                digests[id(r.schedule)] = schedule_hash(r.schedule)
-            where = (digests[id(r.schedule)], r.scenario.looper)  # what build_mill builds from
+            where = (digest(r.schedule), r.scenario.looper)  # what build_mill builds from
             if where not in mills:
                 p = build_mill(r.scenario, r.schedule)
                 mills[where] = p, trim_mill(p)

@@ -8,6 +8,7 @@ or looper, the field and the reason.
 
 import hashlib
 import json
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any
 
@@ -176,6 +177,19 @@ def schedule_hash(schedule: Schedule) -> str:
     """Content hash of a schedule (sha256 of its canonical JSON); keys caches of trim and synthesis."""
     canonical = json.dumps(schedule.model_dump(mode="json"), sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(canonical.encode()).hexdigest()
+
+
+def hashed_once() -> Callable[[Schedule], str]:
+    """``schedule_hash``, each schedule object hashed once (schedules are frozen): for a caller that asks of the
+    same few objects many times, such as a suite's cases or a batch's requests, which share a handful."""
+    known: dict[int, tuple[Schedule, str]] = {}
+
+    def digest(schedule: Schedule) -> str:
+        if id(schedule) not in known:  # the schedule kept with it, so its id is not reused while this lives
+            known[id(schedule)] = schedule, schedule_hash(schedule)
+        return known[id(schedule)][1]
+
+    return digest
 
 
 def stand_resistances_pa(s: Schedule) -> np.ndarray:

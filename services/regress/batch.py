@@ -21,7 +21,7 @@ from millsim.control.base import is_plant_wide
 from millsim.control.pid import PID_SCHEMES
 from millsim.control.plantwide import criterion_of
 from millsim.runner import scenario_options
-from millsim.schedule import Schedule, schedule_hash, to_params
+from millsim.schedule import Schedule, hashed_once, schedule_hash, to_params
 from services.regress.results import CaseResult, DesignOutcome
 from services.regress.suite import Case
 from services.regress.svg import scenario_figure_svg
@@ -93,13 +93,7 @@ def batch_key(case: Case, digest: Callable[[Schedule], str] = schedule_hash) -> 
 def case_batches(cases: list[Case]) -> list[list[int]]:
     """The cases' indices grouped by ``batch_key`` (each coil change alone), in order of first appearance, cut
     into batches of at most ``MAX_BATCH_CASES`` that keep the cases of one scenario and seed together."""
-    digests: dict[int, str] = {}  # by schedule object: the suite's cases share a handful (suite.ScheduleFiles)
-
-    def digest(schedule: Schedule) -> str:
-        if id(schedule) not in digests:
-            digests[id(schedule)] = schedule_hash(schedule)
-        return digests[id(schedule)]
-
+    digest = hashed_once()  # the suite's cases share a handful of schedule objects (suite.ScheduleFiles)
     groups: dict = {}
     for i, case in enumerate(cases):
         key = batch_key(case, digest)
