@@ -1,14 +1,18 @@
-"""Child processes of the server and the regression: spawned, never forked, deaf to the terminal's signals,
-and never alive after their parent.
+"""Child processes of the server and of the commands: deaf to the terminal's signals, and never alive after
+their parent.
 
-A server runs threads (pacing, telemetry, Zenoh, uvicorn); forking it could copy a lock another thread
-holds, so every pool here spawns fresh interpreters. Ctrl-C reaches the whole process group, and systemd's
-SIGTERM a whole control group: the parent, not the child, decides when a child stops. A child asks Linux to
-kill it when its parent dies (``PR_SET_PDEATHSIG``), so not even ``kill -9`` of the server leaves one behind.
+A server runs threads (pacing, telemetry, Zenoh, uvicorn); forking it could copy a lock another thread holds, so
+the server's pools spawn fresh interpreters (``spawn_pool``). A command (``millsim regress``, ``millsim sweep``)
+opens its pool while its process runs only its main thread, so that pool is forked (``command_pool``): its
+workers start with the modules the command has imported instead of importing them again, most of a second each,
+which on two cores was a fifth of the nightly regression's wall.
 
-Linux sends that signal when the *thread* that spawned the child ends, not the process; so every pool's
-processes are spawned by one thread that lives as long as the server (``_SPAWNER``), never by a request
-thread that a thread pool retires after ten idle seconds.
+Ctrl-C reaches the whole process group, and systemd's SIGTERM a whole control group: the parent, not the child,
+decides when a child stops. A child asks Linux to kill it when its parent dies (``PR_SET_PDEATHSIG``), so not
+even ``kill -9`` of the server leaves one behind. Linux sends that signal when the *thread* that started the
+child ends, not the process; so a server's pool processes are spawned by one thread that lives as long as the
+server (``_SPAWNER``), never by a request thread that a thread pool retires after ten idle seconds, and a
+command's are forked by its main thread.
 """
 
 from __future__ import annotations
@@ -21,6 +25,7 @@ import multiprocessing
 import os
 import signal
 import sys
+import threading
 import time
 import types
 from collections.abc import Callable
@@ -31,6 +36,7 @@ from services.allocator import tune_malloc
 _log = logging.getLogger(__name__)
 
 SPAWN = multiprocessing.get_context("spawn")
+FORK = multiprocessing.get_context("fork")
 PR_SET_PDEATHSIG = 1  # linux/prctl.h
 # A pool's processes are its parallelism. OpenBLAS starts a thread per core in each of them, which on a full
 # pool only spin against the other processes (the regression's KPI products took ten times longer on 2 cores).
@@ -75,6 +81,18 @@ def _child_init(parent_pid: int, initializer: Callable[..., None] | None, initar
         initializer(*initargs)
 
 
+def _forked_child_init(parent_pid: int, initializer: Callable[..., None] | None, initargs: tuple) -> None:
+    """As ``_child_init``, after giving this child ``POOL_ENVIRONMENT``: its BLAS was loaded by the parent,
+    before the variable could be read, so its threads are limited now."""
+    added = {k: v for k, v in POOL_ENVIRONMENT.items() if k not in os.environ}
+    os.environ.update(added)
+    if "OPENBLAS_NUM_THREADS" in added:
+        from threadpoolctl import threadpool_limits  # only a forked child needs it
+
+        threadpool_limits(int(added["OPENBLAS_NUM_THREADS"]), user_api="blas")
+    _child_init(parent_pid, initializer, initargs)
+
+
 def _started(pid: int) -> int:
     return pid
 
@@ -85,6 +103,36 @@ def spawn_pool(
     """A process pool of ``workers`` spawned interpreters, all started now (by ``_SPAWNER``), each dying with
     this process and running ``initializer(*initargs)`` first."""
     return _SPAWNER.submit(_new_pool, workers, initializer, initargs).result()
+
+
+def command_pool(
+    workers: int, initializer: Callable[..., None] | None = None, initargs: tuple = ()
+) -> cf.ProcessPoolExecutor:
+    """A process pool of ``workers`` for a command: forked from this process, all started now, when it may be
+    (``forks_safely``), else spawned as ``spawn_pool``'s."""
+    if not forks_safely():
+        return spawn_pool(workers, initializer, initargs)
+    sys.stdout.flush()  # or a child that writes would write the parent's buffered text out again
+    sys.stderr.flush()
+    pool = cf.ProcessPoolExecutor(
+        workers, mp_context=FORK, initializer=_forked_child_init, initargs=(os.getpid(), initializer, initargs)
+    )
+    # a forking executor starts all its processes at the first submit, before its own threads start
+    for _ in range(workers):
+        pool.submit(_started, 0)
+    return pool
+
+
+def forks_safely() -> bool:
+    """Whether a pool may be forked from this process: on Linux, from its main thread, with no other Python
+    thread running and no Zenoh session possible (the runtime of one runs threads Python does not see). The
+    threads OpenBLAS keeps are quiesced by its own fork handlers; this process's child dies with this thread."""
+    return (
+        sys.platform.startswith("linux")
+        and threading.current_thread() is threading.main_thread()
+        and threading.active_count() == 1
+        and "zenoh" not in sys.modules
+    )
 
 
 def _new_pool(workers: int, initializer, initargs) -> cf.ProcessPoolExecutor:
@@ -124,6 +172,11 @@ def _main_module_hidden():
         yield
     finally:
         sys.modules["__main__"] = main
+
+
+def pool_start_method(pool: cf.ProcessPoolExecutor) -> str:
+    """How a pool's processes are started: "fork" or "spawn" (the executor keeps its context in a private field)."""
+    return pool._mp_context.get_start_method()  # type: ignore[attr-defined]
 
 
 def pool_processes(pool: cf.ProcessPoolExecutor) -> list:

@@ -11,23 +11,25 @@ from collections.abc import Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, wait
 
 from millsim.errors import MillsimError
-from services.procs import exit_without_teardown, spawn_pool
+from services.procs import command_pool, exit_without_teardown, pool_start_method
 
 DASK_CONNECT_TIMEOUT_S = 10
 
 
 class LocalPool:
-    """A process pool over the local cores (spawned, so no thread of the parent is inherited). Each worker imports
-    the modules ``preload`` names as it starts (``module:function`` calls that function too; ``_start_worker``)."""
+    """A process pool over the local cores (``command_pool``: forked from a command's one thread, spawned from a
+    process with others). Each worker imports the modules ``preload`` names as it starts (``module:function``
+    calls that function too; ``_start_worker``)."""
 
     def __init__(self, workers: int | None = None, preload: Sequence[str] = ()):
         if workers is not None and workers < 1:
             raise MillsimError(f"workers: {workers} must be at least 1")
         self.workers = workers or os.cpu_count() or 1
-        self._pool = spawn_pool(self.workers, initializer=_start_worker, initargs=(tuple(preload),))
+        self._pool = command_pool(self.workers, initializer=_start_worker, initargs=(tuple(preload),))
 
     def describe(self) -> str:
-        return f"local process pool, {self.workers} worker{'s' if self.workers != 1 else ''}"
+        started = {"fork": "forked", "spawn": "spawned"}[pool_start_method(self._pool)]
+        return f"local process pool, {self.workers} {started} worker{'s' if self.workers != 1 else ''}"
 
     def submit(self, fn, arg):
         return self._pool.submit(fn, arg)

@@ -1,13 +1,22 @@
 """The environment and the exit of pooled child processes (``services.procs``)."""
 
+import json
 import os
 import subprocess
 import sys
+import threading
 from pathlib import Path
 
 import pytest
 
-from services.procs import POOL_ENVIRONMENT, exit_without_teardown, pool_processes, spawn_pool
+from services.procs import (
+    POOL_ENVIRONMENT,
+    command_pool,
+    exit_without_teardown,
+    pool_processes,
+    pool_start_method,
+    spawn_pool,
+)
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -69,3 +78,60 @@ def test_a_worker_does_not_run_the_parents_main_script_again(tmp_path):
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip().isdigit()  # the task ran
     assert not marker.exists()
+
+
+COMMAND_SCRIPT = """
+import json, os, sys
+import numpy  # BLAS loaded here, in the parent, with a thread per core
+from threadpoolctl import threadpool_info
+from services.procs import command_pool, pool_start_method
+
+def blas_threads():
+    return [i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"]
+
+def blas_variable():
+    return os.environ.get("OPENBLAS_NUM_THREADS")
+
+if __name__ == "__main__":
+    pool = command_pool(1)
+    child = pool.submit(blas_threads).result(timeout=60)
+    variable = pool.submit(blas_variable).result(timeout=60)
+    ppid = pool.submit(os.getppid).result(timeout=60)
+    print(json.dumps([pool_start_method(pool), blas_threads(), child, variable, ppid == os.getpid()]))
+    pool.shutdown()
+"""
+
+
+@pytest.mark.timeout(60)
+def test_a_commands_pool_is_forked_and_its_workers_get_one_blas_thread(tmp_path):
+    script = tmp_path / "command.py"
+    script.write_text(COMMAND_SCRIPT)
+    env = {k: v for k, v in os.environ.items() if k not in POOL_ENVIRONMENT} | {"PYTHONPATH": str(ROOT)}
+    done = subprocess.run(
+        [sys.executable, str(script)], check=False, env=env, capture_output=True, text=True, timeout=60
+    )
+    assert done.returncode == 0, done.stderr
+    method, parent_threads, child_threads, variable, child_of_parent = json.loads(done.stdout)
+    assert method == "fork" and child_of_parent
+    assert (
+        parent_threads == [os.cpu_count()]
+        and child_threads == [1]
+        and variable == POOL_ENVIRONMENT["OPENBLAS_NUM_THREADS"]
+    )
+
+
+@pytest.mark.timeout(60)
+def test_a_commands_pool_beside_another_thread_is_spawned():
+    stop = threading.Event()
+    other = threading.Thread(target=stop.wait)
+    other.start()
+    try:
+        pool = command_pool(1)
+        try:
+            assert pool_start_method(pool) == "spawn"
+            assert pool.submit(sum, [1, 2]).result(timeout=60) == 3
+        finally:
+            pool.shutdown()
+    finally:
+        stop.set()
+        other.join()

@@ -6,6 +6,8 @@ import csv
 import json
 import multiprocessing
 import re
+import subprocess
+import sys
 import xml.etree.ElementTree as ET
 
 import numpy as np
@@ -25,7 +27,7 @@ from services.cli import build_parser, main
 from services.regress.executors import DaskCluster, InProcess, LocalPool, loopback_cluster
 from services.sweep.command import sweep_command
 from services.sweep.run import run_sweep
-from tests.conftest import SCENARIOS, SCHEDULES
+from tests.conftest import ROOT, SCENARIOS, SCHEDULES
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(300)]
 
@@ -145,6 +147,17 @@ def test_the_json_summary_and_the_report(tmp_path, capsys):
     for name in ("pid", "hinf"):  # a panel per KPI and parameter, each with a point per member
         paths = [p for p in scatter.iter("{http://www.w3.org/2000/svg}path") if p.get("data-series") == name]
         assert [p.get("d").count("M") for p in paths] == [8] * 4 * 2
+
+
+def test_a_commands_forked_pool_gives_the_member_kpis_of_this_process(tmp_path):
+    argv = ["sweep", "paper-looper-k-e", "--samples", "8", "--controllers", "pid", "hinf", "--seed", "3", "--json"]
+    command = [sys.executable, "-m", "services.cli", *argv, "--workers", "2", "--report", str(tmp_path / "pool")]
+    done = subprocess.run(command, check=False, capture_output=True, text=True, timeout=240, cwd=ROOT)
+    assert done.returncode == 0, done.stderr
+    assert json.loads(done.stdout)["executor"] == "local process pool, 2 forked workers"
+    sweep_command(build_parser().parse_args([*argv, "--report", str(tmp_path / "here")]), InProcess())
+    members = [(tmp_path / d / "members.csv").read_text() for d in ("pool", "here")]
+    assert members[0] == members[1] and members[0].count("\n") == 17
 
 
 @pytest.mark.parametrize(
