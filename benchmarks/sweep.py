@@ -17,9 +17,10 @@
   status and KPIs must be the same on all three (``kpis_identical``). Each executor runs a small sweep
   first, untimed, so its workers have imported millsim and loaded the kernel before the clock starts;
 * ``regress_wall_over_engine``: ``millsim regress`` (the shipped suite, the local pool over all cores) end to
-  end, its wall time over the engine time of its runs (summed over the workers), on a warm design cache as a
-  nightly job's stays from night to night; ``regress_cold_wall_over_engine`` the run before it, on an empty
-  cache. Bar: at most 2, with every baseline passing.
+  end in a fresh process, as a nightly job runs it, its wall time over the engine time of its runs (summed over
+  the workers), on a warm design cache as a nightly job's stays from night to night;
+  ``regress_cold_wall_over_engine`` the run before it, on an empty cache. Bar: at most 2, with every baseline
+  passing.
 
     .venv/bin/python benchmarks/sweep.py [--json] [--record] [--members 1000] [--parts bar memory dask regress]
 
@@ -210,18 +211,28 @@ def dask_part(members: int, tmp: Path) -> dict:
 
 
 def regress_part(tmp: Path) -> dict:
-    """``millsim regress`` on an empty design cache, then again on the cache it left."""
+    """``millsim regress`` on an empty design cache, then again on the cache it left, in a fresh process as a
+    nightly job runs it (``regress_child``): this one may run threads by now (Dask's), and a command's pool is
+    forked only from a process that runs none (``services.procs.command_pool``)."""
+    command = [sys.executable, __file__, "--regress-child", "--cache", str(tmp / "regress-cache")]
+    out = subprocess.run(command, check=True, capture_output=True, text=True).stdout
+    return json.loads(out.strip().splitlines()[-1])
+
+
+def regress_child(cache: Path) -> None:
+    """In a fresh process: the two regressions of ``regress_part``; prints their figures."""
     dirs = [str(ROOT / "schedules" / "scenarios")]
-    with cache_dir(tmp / "regress-cache"):
-        cold = timed_regress(dirs, tmp / "regress-cold")
-        warm = timed_regress(dirs, tmp / "regress-warm")
-    return {
+    with tempfile.TemporaryDirectory(prefix="millsim-bench-") as tmp, cache_dir(cache):
+        cold = timed_regress(dirs, Path(tmp) / "regress-cold")
+        warm = timed_regress(dirs, Path(tmp) / "regress-warm")
+    figures = {
         "cold": cold,
         "warm": warm,
         "regress_wall_over_engine": round(warm["wall_s"] / warm["engine_s"], 3),
         "regress_cold_wall_over_engine": round(cold["wall_s"] / cold["engine_s"], 3),
         "all_passed": all(r["exit_code"] == 0 and r["runs_passed"] == r["runs"] for r in (cold, warm)),
     }
+    print(json.dumps(figures))
 
 
 def headline(figures: dict) -> dict:
@@ -245,6 +256,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser.add_argument("--repeats", type=int, default=2, help="of the bar sweep and its peer, round-robin")
     parser.add_argument("--parts", nargs="+", choices=PARTS, default=list(PARTS))
     parser.add_argument("--memory-child", type=int, help=argparse.SUPPRESS)
+    parser.add_argument("--regress-child", action="store_true", help=argparse.SUPPRESS)
     parser.add_argument("--cache", type=Path, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.record and set(args.parts) != set(PARTS):
@@ -258,6 +270,9 @@ def main(argv=None) -> None:
     args = parse_args(argv)
     if args.memory_child:
         memory_child(args.memory_child, args.cache)
+        return
+    if args.regress_child:
+        regress_child(args.cache)
         return
     figures: dict = {"load_average_1min": {"start": os.getloadavg()[0]}}
     with tempfile.TemporaryDirectory(prefix="millsim-bench-") as tmp:

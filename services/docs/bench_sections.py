@@ -235,7 +235,8 @@ def sweep_bench_section(root: Path) -> Section:
             ],
             [
                 "`throughput_vs_batch_engine` (bar: at least 0.7), with the designs cached",
-                f"**{f['throughput_vs_batch_engine']:g}**, {f['throughput_vs_batch_engine_designs_cached']:g}",
+                f"{_against_bar(f['throughput_vs_batch_engine'], at_least=0.7)}, "
+                f"{f['throughput_vs_batch_engine_designs_cached']:g}",
             ],
             [
                 "the same two up to the KPIs, before the report is drawn (design, sampling and reduction against "
@@ -245,7 +246,8 @@ def sweep_bench_section(root: Path) -> Section:
             [
                 f"peak RSS of {small['members']} / {large['members']} members, each in a fresh process "
                 "(`peak_rss_ratio`, bar: at most 1.2)",
-                f"{small['peak_rss_mb']:g} / {large['peak_rss_mb']:g} MB: **{f['peak_rss_ratio']:g}** "
+                f"{small['peak_rss_mb']:g} / {large['peak_rss_mb']:g} MB: "
+                f"{_against_bar(f['peak_rss_ratio'], at_most=1.2)} "
                 f"({small['rss_before_sweep_mb']:g} / {large['rss_before_sweep_mb']:g} MB before the sweep)",
             ],
             [
@@ -276,6 +278,12 @@ def _sweep_cell(s: dict) -> str:
     return f"{s['member_seconds_per_wall_second']:g} ({parts} of {s['wall_s']:g} s)"
 
 
+def _against_bar(value: float, at_least: float | None = None, at_most: float | None = None) -> str:
+    """A figure in bold, and whether it meets its bar."""
+    met = (at_least is None or value >= at_least) and (at_most is None or value <= at_most)
+    return f"**{value:g}** ({'met' if met else '**not met**'})"
+
+
 def _load_line(figures: dict) -> str:
     return f"Load average {figures['load_average_1min']['start']:.1f} at the start (a shared machine)."
 
@@ -296,7 +304,7 @@ def regress_bench_section(root: Path) -> Section:
             [
                 "wall / engine (`regress_wall_over_engine`, bar: at most 2)",
                 f"{r['regress_cold_wall_over_engine']:g}",
-                f"**{r['regress_wall_over_engine']:g}**",
+                _against_bar(r["regress_wall_over_engine"], at_most=2.0),
             ],
             ["runs passing their baselines", *(f"{c['runs_passed']} of {c['runs']}" for c in (cold, warm))],
         ]

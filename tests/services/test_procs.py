@@ -82,8 +82,8 @@ def test_a_worker_does_not_run_the_parents_main_script_again(tmp_path):
 
 COMMAND_SCRIPT = """
 import json, os, sys
-import numpy  # BLAS loaded here, in the parent, with a thread per core
-from threadpoolctl import threadpool_info
+import numpy  # BLAS loaded here, in the parent
+from threadpoolctl import threadpool_info, threadpool_limits
 from services.procs import command_pool, pool_start_method
 
 def blas_threads():
@@ -93,6 +93,7 @@ def blas_variable():
     return os.environ.get("OPENBLAS_NUM_THREADS")
 
 if __name__ == "__main__":
+    threadpool_limits(2, user_api="blas")  # whatever the environment this test runs in set
     pool = command_pool(1)
     child = pool.submit(blas_threads).result(timeout=60)
     variable = pool.submit(blas_variable).result(timeout=60)
@@ -103,6 +104,7 @@ if __name__ == "__main__":
 
 
 @pytest.mark.timeout(60)
+@pytest.mark.skipif((os.cpu_count() or 1) < 2, reason="BLAS keeps one thread on one core")
 def test_a_commands_pool_is_forked_and_its_workers_get_one_blas_thread(tmp_path):
     script = tmp_path / "command.py"
     script.write_text(COMMAND_SCRIPT)
@@ -113,11 +115,7 @@ def test_a_commands_pool_is_forked_and_its_workers_get_one_blas_thread(tmp_path)
     assert done.returncode == 0, done.stderr
     method, parent_threads, child_threads, variable, child_of_parent = json.loads(done.stdout)
     assert method == "fork" and child_of_parent
-    assert (
-        parent_threads == [os.cpu_count()]
-        and child_threads == [1]
-        and variable == POOL_ENVIRONMENT["OPENBLAS_NUM_THREADS"]
-    )
+    assert parent_threads == [2] and child_threads == [1] and variable == POOL_ENVIRONMENT["OPENBLAS_NUM_THREADS"]
 
 
 @pytest.mark.timeout(60)
