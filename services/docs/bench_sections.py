@@ -246,9 +246,9 @@ def sweep_bench_section(root: Path) -> Section:
             [
                 f"peak RSS of {small['members']} / {large['members']} members, each in a fresh process "
                 "(`peak_rss_ratio`, bar: at most 1.2)",
-                f"{small['peak_rss_mb']:g} / {large['peak_rss_mb']:g} MB: "
-                f"{_against_bar(f['peak_rss_ratio'], at_most=1.2)} "
-                f"({small['rss_before_sweep_mb']:g} / {large['rss_before_sweep_mb']:g} MB before the sweep)",
+                f"{_against_bar(f['peak_rss_ratio'], at_most=1.2)}: {small['peak_rss_mb']:g} / "
+                f"{large['peak_rss_mb']:g} MB, {small['rss_before_sweep_mb']:g} / {large['rss_before_sweep_mb']:g} MB "
+                "before the sweep",
             ],
             [
                 f"{dask['members']} members on the process pool of 2 / a LocalCluster of 1 / of 2 workers (wall)",
