@@ -82,14 +82,16 @@ def _child_init(parent_pid: int, initializer: Callable[..., None] | None, initar
 
 
 def _forked_child_init(parent_pid: int, initializer: Callable[..., None] | None, initargs: tuple) -> None:
-    """As ``_child_init``, after giving this child ``POOL_ENVIRONMENT``: its BLAS was loaded by the parent,
-    before the variable could be read, so its threads are limited now."""
-    added = {k: v for k, v in POOL_ENVIRONMENT.items() if k not in os.environ}
-    os.environ.update(added)
-    if "OPENBLAS_NUM_THREADS" in added:
+    """As ``_child_init``, with ``POOL_ENVIRONMENT`` (a value already set wins, as for a spawned child). This
+    child's BLAS was loaded by its parent, before the variable could be read (or before someone set it: Dask's
+    LocalCluster leaves it at 1 in its parent), so its threads are set now."""
+    for name, value in POOL_ENVIRONMENT.items():
+        os.environ.setdefault(name, value)
+    threads = os.environ["OPENBLAS_NUM_THREADS"]
+    if threads.isdigit():  # OpenBLAS ignores anything else, and so does this
         from threadpoolctl import threadpool_limits  # only a forked child needs it
 
-        threadpool_limits(int(added["OPENBLAS_NUM_THREADS"]), user_api="blas")
+        threadpool_limits(int(threads), user_api="blas")
     _child_init(parent_pid, initializer, initargs)
 
 

@@ -94,6 +94,8 @@ def blas_variable():
 
 if __name__ == "__main__":
     threadpool_limits(2, user_api="blas")  # whatever the environment this test runs in set
+    if sys.argv[1:] == ["set-after-load"]:  # as Dask's LocalCluster does in its parent
+        os.environ["OPENBLAS_NUM_THREADS"] = "1"
     pool = command_pool(1)
     child = pool.submit(blas_threads).result(timeout=60)
     variable = pool.submit(blas_variable).result(timeout=60)
@@ -105,12 +107,13 @@ if __name__ == "__main__":
 
 @pytest.mark.timeout(60)
 @pytest.mark.skipif((os.cpu_count() or 1) < 2, reason="BLAS keeps one thread on one core")
-def test_a_commands_pool_is_forked_and_its_workers_get_one_blas_thread(tmp_path):
+@pytest.mark.parametrize("how", [[], ["set-after-load"]], ids=["variable-unset", "variable-set-after-blas-loaded"])
+def test_a_commands_pool_is_forked_and_its_workers_get_one_blas_thread(tmp_path, how):
     script = tmp_path / "command.py"
     script.write_text(COMMAND_SCRIPT)
     env = {k: v for k, v in os.environ.items() if k not in POOL_ENVIRONMENT} | {"PYTHONPATH": str(ROOT)}
     done = subprocess.run(
-        [sys.executable, str(script)], check=False, env=env, capture_output=True, text=True, timeout=60
+        [sys.executable, str(script), *how], check=False, env=env, capture_output=True, text=True, timeout=60
     )
     assert done.returncode == 0, done.stderr
     method, parent_threads, child_threads, variable, child_of_parent = json.loads(done.stdout)
