@@ -116,8 +116,11 @@ class DisturbanceBatch:
             if not same or len(table.channels) != len(first.channels):
                 raise ScenarioError(f"tables.{i}: not a table of the first one's scenario on the same mill layout")
         self.tables, self.layout, self.period_s = tables, first.layout, first.period_s
+        # each noise channel's held values, a column per table: a block's rows are then gathered in the layout of
+        # the block itself (periods, then tables), where a row per table gathered and transposed was added to it
+        # element by element across the rows, three times slower
         self._noise = {
-            c: np.stack([_held(t.channels[c]) for t in tables])
+            c: np.stack([_held(t.channels[c]) for t in tables], axis=1)
             for c, ch in enumerate(first.channels)
             if isinstance(ch.signal, _HeldNoise)
         }
@@ -141,7 +144,8 @@ class DisturbanceBatch:
             if ch.kind in SAME_ON_EVERY_TARGET:
                 values = ch.values(tau)[:, None]
             elif isinstance(ch.signal, _HeldNoise):
-                values = ch.scale * self._noise[c][:, ch.signal.indices(tau)].T
+                values = self._noise[c][ch.signal.indices(tau)]
+                values *= ch.scale
             else:
                 values = np.column_stack([table.channels[c].values(tau) for table in self.tables])
             for column in ch.columns:
