@@ -41,19 +41,20 @@ class BatchRun:
     executor: str
 
 
-def design_tasks(case: Case) -> dict[tuple, DesignTask]:
+def design_tasks(case: Case, digest: Callable[[Schedule], str] = schedule_hash) -> dict[tuple, DesignTask]:
     """The designs a case's run starts with, keyed by what makes them distinct (as the design cache does): one
-    per looper, and one for all the loopers of a plant-wide design (its criterion, with or without the cascade)."""
+    per looper, and one for all the loopers of a plant-wide design (its criterion, with or without the cascade);
+    a schedule is named by its ``digest``."""
     scenario = case.scenario
     options = scenario_options(scenario, case.options)  # what run_scenario designs with: its design section too
     tasks = {}
     for schedule in (case.schedule, *case.coil_schedules.values()):
         numbers = [scenario.looper] if scenario.looper is not None else to_params(schedule).looper_numbers
-        digest = schedule_hash(schedule)
+        hashed = digest(schedule)
         for n in numbers:
             name = case.controller_set.for_looper(n)
             which = ("plant", criterion_of([name]), scenario.speed_cascade) if is_plant_wide(name) else (n, name)
-            key = (digest, scenario.looper, *which, options)
+            key = (hashed, scenario.looper, *which, options)
             tasks.setdefault(key, DesignTask(scenario, schedule, n, name, options))
     return tasks
 
@@ -63,11 +64,12 @@ def _design_needs(cases: list[Case]) -> list[dict[tuple, DesignTask]]:
     same designs): finding them trims the mill, and the suite's 272 cases took a tenth of a second of this process
     while the pool's workers were starting."""
     found: dict[tuple, dict[tuple, DesignTask]] = {}
+    digest = hashed_once()  # the scenarios of a schedule share its object (suite.ScheduleFiles)
     needs = []
     for c in cases:
         same = (id(c.scenario), id(c.schedule), c.controller_set.model_dump_json(), c.options)
         if same not in found:
-            found[same] = design_tasks(c)
+            found[same] = design_tasks(c, digest)
         needs.append(found[same])
     return needs
 
